@@ -1,0 +1,47 @@
+# The seed paper's experiment (section 5), exactly as stated:
+# eq. (28)-(31): k1 = k2 = 1 N/m, k3 = 30 N/m, m1 = m2 = 1 kg, force on mass 2, Q = I, R = 1,
+# x0 = [0.1, 0, 0, 0]; at t = 30 s k3 drops to 0.3 N/m and the state is reset to x0.
+# GPI: T = 6.6 s, n = 30, delta1 = 1e-10, delta2 = 1, W0 = 4 on x2'^2 (eq. 35: u0 = -4 x2').
+name: paper
+description: Two-mass three-spring oscillator, sudden loss of stiffness k3 30 -> 0.3 N/m at 30 s
+duration: 60.0
+rate_hz: 1000.0
+plant:
+  type: mass_spring
+  masses: [1.0, 1.0]
+  springs: [1.0, 1.0, 30.0]
+  actuated: [2]
+cost:
+  Q: [1.0, 1.0, 1.0, 1.0]
+  R: 1.0
+x0: [0.1, 0.0, 0.0, 0.0]
+events:
+  - t: 30.0
+    set: {k3: 0.3}
+    reset_state: true
+controllers:
+  # the project's learner with the paper's settings (delta1, delta2 normalized; docs/algorithm.md)
+  gpi:
+    type: gpi
+    mode: robust
+    T: 6.6
+    n: 30
+    delta1: 1.0e-10
+    delta2: 1.0
+    W0: [0, 0, 0, 0, 0, 0, 0, 0, 0, 4]
+  # the literal algorithm of section 4.3, for comparison
+  gpi_paper:
+    type: gpi
+    mode: paper
+    T: 6.6
+    n: 30
+    delta1: 1.0e-10
+    delta2: 1.0
+    W0: [0, 0, 0, 0, 0, 0, 0, 0, 0, 4]
+  # LQR designed for the healthy plant (eq. 4-5), never re-designed
+  lqr:
+    type: lqr
+  # the stabilizing damping law the learners restart from (eq. 36)
+  damping:
+    type: linear
+    K: [[0.0, 0.0, 0.0, 4.0]]

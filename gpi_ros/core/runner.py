@@ -1,0 +1,160 @@
+"""Offline closed-loop simulation of a scenario, one controller at a time.
+
+Timing convention (the same as the ROS plant node): sample ``k`` is the state
+``x_k = x(t_k)``, ``t_k = k / rate_hz``, together with the input ``u_{k-1}`` applied
+over ``[t_{k-1}, t_k)``. The controller observes sample ``k``, then computes
+``u_k = act(t_k, x_k)``, which the plant holds over the next period (exact ZOH).
+An event at time ``t_e`` applies at the first sample with ``t_k >= t_e``, before
+the controller sees it.
+
+For a linear plant and a controller that is a fixed gain until its next decision
+time, the runner rolls the closed loop forward in one vectorized block and feeds
+the samples in a batch; the result equals the sample-by-sample loop
+(``chunked=False``) up to rounding, which the tests check.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .controllers import Controller
+from .events import LearnerEvent
+from .scenario import Scenario, build_controller
+from .windowing import TIME_TOLERANCE
+
+
+@dataclass
+class Trajectory:
+    """One controller's closed-loop run.
+
+    Attributes
+    ----------
+    name
+        Controller name.
+    t
+        Sample times ``(N + 1,)``.
+    x
+        States ``(N + 1, n)``.
+    u
+        ``u[k]`` applied over ``[t_{k-1}, t_k)``, ``(N + 1, m)``; ``u[0] = 0``.
+    step_cost
+        Exact ``∫ x'Qx + u'Ru`` over ``[t_{k-1}, t_k)``; ``step_cost[0] = 0``.
+    events
+        Learner events, in time order.
+    initial_gain
+        Gain at ``t = 0`` (None for a nonlinear policy).
+    final_gain, final_P
+        Gain and value matrix at the end (``final_P`` None for a fixed gain).
+    """
+
+    name: str
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    step_cost: np.ndarray
+    events: list[LearnerEvent] = field(default_factory=list)
+    initial_gain: np.ndarray | None = None
+    final_gain: np.ndarray | None = None
+    final_P: np.ndarray | None = None
+
+    @property
+    def cumulative_cost(self) -> np.ndarray:
+        """``J(t_k) = ∫_0^{t_k} x'Qx + u'Ru`` (Fig. 5 of the paper)."""
+        return np.cumsum(self.step_cost)
+
+    def gain_at(self, t: float) -> np.ndarray | None:
+        """Gain in force just after time ``t`` (after any event at ``t``)."""
+        gain = self.initial_gain
+        for event in self.events:
+            if event.t <= t + TIME_TOLERANCE and event.gain is not None:
+                gain = event.gain
+        return gain
+
+    def gain_before(self, t: float) -> np.ndarray | None:
+        """Gain in force just before time ``t`` (the last one of the preceding phase)."""
+        gain = self.initial_gain
+        for event in self.events:
+            if event.t < t - TIME_TOLERANCE and event.gain is not None:
+                gain = event.gain
+        return gain
+
+
+def simulate(scenario: Scenario, controller: Controller, name: str = "controller", chunked: bool = True) -> Trajectory:
+    """Run ``controller`` on ``scenario`` for its whole duration."""
+    N, dt = scenario.steps, scenario.dt
+    n, m = scenario.plant.n, scenario.plant.m
+    t = np.arange(N + 1) * dt
+    X = np.zeros((N + 1, n))
+    U = np.zeros((N + 1, m))
+    cost = np.zeros(N + 1)
+    event_steps = [max(0, math.ceil(ev.t * scenario.rate_hz - 1e-9)) for ev in scenario.events]
+    pending = list(zip(event_steps, scenario.events))
+    plant = scenario.plant
+    x = scenario.x0.copy()
+    events: list[LearnerEvent] = []
+    initial_gain = None if controller.gain is None else controller.gain.copy()
+    k = 0
+    while True:
+        while pending and pending[0][0] == k:  # plant events at this sample
+            _, ev = pending.pop(0)
+            plant = plant.with_parameters(ev.set)
+            if ev.reset_state:
+                x = (scenario.x0 if ev.x0 is None else ev.x0).copy()
+                events += controller.notify_state_reset(t[k])
+        X[k] = x
+        events += controller.observe(t[k], x, U[k])
+        if k == N:
+            break
+        K = controller.gain
+        zoh = plant.zoh(dt, scenario.Q, scenario.R) if chunked and K is not None and hasattr(plant, "zoh") else None
+        if zoh is None:
+            u = np.asarray(controller.act(t[k], x), float)
+            x, cost[k + 1] = plant.step(x, u, dt, scenario.Q, scenario.R)
+            U[k + 1] = u
+            k += 1
+            continue
+        # fixed gain until the next decision or event: one vectorized block
+        decision = controller.next_decision_time
+        if np.isfinite(decision):
+            k_decision = max(k + 1, math.ceil((decision - TIME_TOLERANCE) / dt - 1e-9))
+        else:
+            k_decision = N if decision > 0 else k + 1
+        k_end = min(k_decision, pending[0][0] if pending else N, N)
+        k_end = max(k_end, k + 1)
+        Xb, Ub, cb = zoh.rollout(x, K, k_end - k)
+        X[k + 1 : k_end + 1] = Xb[1:]
+        U[k + 1 : k_end + 1] = Ub
+        cost[k + 1 : k_end + 1] = cb
+        if k_end - k > 1:  # samples strictly inside the block take no decision
+            events += controller.observe_batch(t[k + 1 : k_end], X[k + 1 : k_end], U[k + 1 : k_end])
+        x = Xb[-1].copy()
+        k = k_end
+    final_gain = controller.gain
+    final_P = getattr(controller, "value_matrix", None)
+    return Trajectory(name=name, t=t, x=X, u=U, step_cost=cost, events=events, initial_gain=initial_gain,
+                      final_gain=None if final_gain is None else final_gain.copy(),
+                      final_P=None if final_P is None else np.array(final_P))
+
+
+def run_scenario(scenario: Scenario, names: list[str] | None = None, chunked: bool = True,
+                 progress: Callable[[str], None] | None = None) -> dict[str, Trajectory]:
+    """Simulate every controller of the scenario (or those in ``names``), side by side."""
+    results: dict[str, Trajectory] = {}
+    selected = names or scenario.names()
+    for i, name in enumerate(selected, 1):
+        spec = scenario.controller(name)
+        if progress:
+            progress(f"[{i}/{len(selected)}] simulating {name} ({spec.type}), {scenario.duration:g} s at "
+                     f"{scenario.rate_hz:g} Hz")
+        results[name] = simulate(scenario, build_controller(spec, scenario), name=name, chunked=chunked)
+    return results
+
+
+def stderr_progress(message: str) -> None:
+    """Default progress sink: one line on stderr."""
+    print(message, file=sys.stderr, flush=True)

@@ -1,0 +1,265 @@
+"""Scenario files: the plant, the cost, events and the controllers to compare.
+
+A scenario is a YAML mapping (``config/paper.yaml`` is the seed paper's section 5)::
+
+    name: paper
+    duration: 60.0            # s
+    rate_hz: 1000.0           # control rate; the plant is stepped by an exact ZOH
+    plant:
+      type: mass_spring       # or: linear (with A, B)
+      masses: [1.0, 1.0]      # kg
+      springs: [1.0, 1.0, 30.0]   # N/m: wall-m1, m1-m2, m2-wall
+      actuated: [2]           # 1-based masses the force acts on
+    cost: {Q: [1, 1, 1, 1], R: 1}  # a number (times I), a diagonal, or a full matrix
+    x0: [0.1, 0.0, 0.0, 0.0]
+    events:
+      - {t: 30.0, set: {k3: 0.3}, reset_state: true}
+    controllers:
+      gpi: {type: gpi, T: 6.6, n: 30, delta1: 1.0e-10, delta2: 1.0, W0: [0,0,0,0,0,0,0,0,0,4]}
+      lqr: {type: lqr}        # designed for the plant as configured (before any event)
+      damping: {type: linear, K: [[0, 0, 0, 4]]}
+
+Every field is validated; errors are :class:`ConfigError` naming the dotted field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+from plant_sim.models import LinearPlant, MassSpringChain, Plant
+
+from .basis import QuadraticBasis
+from .controllers import Controller, LinearFeedback
+from .errors import ConfigError
+from .gpi import GpiConfig, GpiLearner, weights_from_gain
+from .lqr import lqr
+from .validation import as_matrix, as_vector, check_pd, check_psd, positive
+
+CONTROLLER_TYPES = ("gpi", "lqr", "linear")
+_GPI_FIELDS = {f for f in GpiConfig.__dataclass_fields__}
+
+
+@dataclass(frozen=True)
+class PlantEvent:
+    """At time ``t`` set plant parameters and optionally reset the state."""
+
+    t: float
+    set: dict[str, float]
+    reset_state: bool = False
+    x0: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A controller entry of the scenario (``type`` plus its validated options)."""
+
+    name: str
+    type: str
+    options: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. Build one with :func:`load_scenario` or :func:`parse_scenario`."""
+
+    name: str
+    duration: float
+    rate_hz: float
+    plant: Plant
+    Q: np.ndarray
+    R: np.ndarray
+    x0: np.ndarray
+    events: tuple[PlantEvent, ...]
+    controllers: tuple[ControllerSpec, ...]
+    plant_config: dict = field(default_factory=dict)
+    source: dict = field(default_factory=dict)
+
+    @property
+    def dt(self) -> float:
+        """Control period (s)."""
+        return 1.0 / self.rate_hz
+
+    @property
+    def steps(self) -> int:
+        """Number of control periods in the run."""
+        return int(round(self.duration * self.rate_hz))
+
+    def phase_plants(self) -> list[tuple[float, Plant]]:
+        """``[(start_time, plant)]`` for each phase between events."""
+        phases = [(0.0, self.plant)]
+        for event in self.events:
+            phases.append((event.t, phases[-1][1].with_parameters(event.set)))
+        return phases
+
+    def controller(self, name: str) -> ControllerSpec:
+        """The controller spec called ``name``."""
+        for spec in self.controllers:
+            if spec.name == name:
+                return spec
+        raise ConfigError("controllers", f"no controller named {name!r}; have {', '.join(self.names())}")
+
+    def names(self) -> list[str]:
+        """Controller names in file order."""
+        return [spec.name for spec in self.controllers]
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario YAML file."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError("scenario", f"file not found: {path}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError("scenario", f"{path} is not valid YAML: {exc}") from None
+    return parse_scenario(data)
+
+
+def parse_scenario(data: Any) -> Scenario:
+    """Validate a scenario given as a mapping (the parsed YAML)."""
+    _mapping(data, "scenario")
+    _keys(data, "", required={"plant", "x0", "duration", "rate_hz", "controllers"},
+          optional={"name", "description", "cost", "events"})
+    duration = positive(data["duration"], "duration")
+    rate_hz = positive(data["rate_hz"], "rate_hz")
+    plant_config = dict(_mapping(data["plant"], "plant"))
+    plant = build_plant(plant_config)
+    n, m = plant.n, plant.m
+    cost = _mapping(data.get("cost", {}), "cost")
+    _keys(cost, "cost", required=set(), optional={"Q", "R"})
+    Q = weight_matrix(cost.get("Q", 1.0), "cost.Q", n)
+    R = weight_matrix(cost.get("R", 1.0), "cost.R", m)
+    check_psd(Q, "cost.Q")
+    check_pd(R, "cost.R")
+    x0 = as_vector(data["x0"], "x0", n)
+    events = _events(data.get("events") or [], plant, duration)
+    controllers = _controllers(data["controllers"], n, m)
+    return Scenario(name=str(data.get("name", "scenario")), duration=duration, rate_hz=rate_hz, plant=plant,
+                    Q=Q, R=R, x0=x0, events=events, controllers=controllers, plant_config=plant_config,
+                    source=dict(data))
+
+
+def build_plant(config: Mapping[str, Any]) -> Plant:
+    """Plant model from its scenario mapping (``type: mass_spring`` or ``type: linear``)."""
+    kind = config.get("type")
+    if kind == "mass_spring":
+        _keys(config, "plant", required={"type", "masses", "springs"}, optional={"actuated"})
+        return MassSpringChain(config["masses"], config["springs"], config.get("actuated"))
+    if kind == "linear":
+        _keys(config, "plant", required={"type", "A", "B"}, optional=set())
+        return LinearPlant(config["A"], config["B"])
+    raise ConfigError("plant.type", f"expected 'mass_spring' or 'linear', got {kind!r}")
+
+
+def weight_matrix(value: Any, name: str, size: int) -> np.ndarray:
+    """A cost weight: a number (times I), a list of ``size`` diagonal entries, or a full matrix."""
+    depth = np.ndim(np.asarray(value, dtype=object))
+    if depth == 0:
+        return positive(value, name, allow_zero=True) * np.eye(size)
+    if depth == 1:
+        return np.diag(as_vector(value, name, size))
+    return as_matrix(value, name, (size, size))
+
+
+def build_controller(spec: ControllerSpec, scenario: Scenario) -> Controller:
+    """Instantiate a controller for ``scenario`` from its spec (fresh state each call)."""
+    opts = spec.options
+    where = f"controllers.{spec.name}"
+    if spec.type == "linear":
+        return LinearFeedback(as_matrix(opts["K"], f"{where}.K", (scenario.plant.m, scenario.plant.n)))
+    nominal = scenario.plant.linearization()
+    if spec.type == "lqr":
+        if nominal is None:
+            raise ConfigError(f"{where}.type", "lqr needs a linear plant model")
+        Q = weight_matrix(opts["Q"], f"{where}.Q", scenario.plant.n) if "Q" in opts else scenario.Q
+        R = weight_matrix(opts["R"], f"{where}.R", scenario.plant.m) if "R" in opts else scenario.R
+        return LinearFeedback(lqr(nominal[0], nominal[1], Q, R).K)
+    # gpi: the learner knows B (the paper's assumption) but never A
+    B = as_matrix(opts["B"], f"{where}.B", (scenario.plant.n, scenario.plant.m)) if "B" in opts else nominal[1]
+    basis = QuadraticBasis(scenario.plant.n)
+    config = GpiConfig(**{k: v for k, v in opts.items() if k in _GPI_FIELDS})
+    try:
+        if "W0" in opts:
+            W0 = as_vector(opts["W0"], "W0", basis.L)
+        else:
+            W0 = weights_from_gain(basis, B, scenario.R, opts["initial_gain"])
+        return GpiLearner(basis, B, scenario.Q, scenario.R, W0, config)
+    except ConfigError as exc:
+        raise exc.under(where) from None
+
+
+# ----------------------------------------------------------------- helpers
+def _mapping(value: Any, name: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ConfigError(name, f"expected a mapping, got {type(value).__name__}")
+    return value
+
+
+def _keys(mapping: Mapping[str, Any], where: str, required: set[str], optional: set[str]) -> None:
+    prefix = f"{where}." if where else ""
+    missing = sorted(required - set(mapping))
+    if missing:
+        raise ConfigError(f"{prefix}{missing[0]}", "required field is missing")
+    unknown = sorted(set(mapping) - required - optional)
+    if unknown:
+        allowed = ", ".join(sorted(required | optional))
+        raise ConfigError(f"{prefix}{unknown[0]}", f"unknown field; allowed: {allowed}")
+
+
+def _events(items: Any, plant: Plant, duration: float) -> tuple[PlantEvent, ...]:
+    if not isinstance(items, list):
+        raise ConfigError("events", f"expected a list, got {type(items).__name__}")
+    events = []
+    current = plant
+    last_t = 0.0
+    for i, item in enumerate(items):
+        where = f"events[{i}]"
+        _mapping(item, where)
+        _keys(item, where, required={"t"}, optional={"set", "reset_state", "x0"})
+        t = positive(item["t"], f"{where}.t")
+        if t <= last_t and i > 0 or t >= duration:
+            raise ConfigError(f"{where}.t", f"expected increasing times inside (0, duration = {duration:g}), got {t:g}")
+        updates = dict(_mapping(item.get("set") or {}, f"{where}.set"))
+        try:
+            current = current.with_parameters(updates)
+        except ConfigError as exc:
+            raise exc.under(f"{where}.set") from None
+        reset = item.get("reset_state", False)
+        if not isinstance(reset, bool):
+            raise ConfigError(f"{where}.reset_state", f"expected true or false, got {reset!r}")
+        x0 = as_vector(item["x0"], f"{where}.x0", plant.n) if "x0" in item else None
+        events.append(PlantEvent(t=t, set={k: float(v) for k, v in updates.items()}, reset_state=reset, x0=x0))
+        last_t = t
+    return tuple(events)
+
+
+def _controllers(items: Any, n: int, m: int) -> tuple[ControllerSpec, ...]:
+    _mapping(items, "controllers")
+    if not items:
+        raise ConfigError("controllers", "expected at least one controller")
+    specs = []
+    for name, opts in items.items():
+        where = f"controllers.{name}"
+        _mapping(opts, where)
+        kind = opts.get("type")
+        if kind == "linear":
+            _keys(opts, where, required={"type", "K"}, optional=set())
+        elif kind == "lqr":
+            _keys(opts, where, required={"type"}, optional={"Q", "R"})
+        elif kind == "gpi":
+            _keys(opts, where, required={"type"}, optional=_GPI_FIELDS | {"W0", "initial_gain", "B"})
+            if ("W0" in opts) == ("initial_gain" in opts):
+                raise ConfigError(f"{where}.W0", "give exactly one of W0 (weights) or initial_gain (K0)")
+            try:  # validate now so a bad file fails before any simulation
+                GpiConfig(**{k: v for k, v in opts.items() if k in _GPI_FIELDS}).validated(n * (n + 1) // 2)
+            except ConfigError as exc:
+                raise exc.under(where) from None
+        else:
+            raise ConfigError(f"{where}.type", f"expected one of {', '.join(CONTROLLER_TYPES)}, got {kind!r}")
+        specs.append(ControllerSpec(name=str(name), type=kind, options=dict(opts)))
+    return tuple(specs)

@@ -1,0 +1,179 @@
+"""Sub-interval bookkeeping shared by the integral-RL learners.
+
+A learner is fed one sample ``(t_k, x_k, u_k)`` per control period, where ``u_k``
+is the input that was *applied* over ``[t_{k-1}, t_k)`` (zero-order hold). Its
+time axis is cut into windows of length ``T``, each made of ``n`` sub-intervals of
+length ``T/n`` (eq. 24): a sub-interval ends at the first sample at or after its
+boundary, and the ``n``-th one ends the window. Learners integrate their data
+over each step ``[t_{k-1}, t_k]`` and decide at sub-interval and window ends.
+
+This base class owns that bookkeeping and the batching: :meth:`observe_batch`
+on any split of a sample stream gives the same decisions as :meth:`observe`
+called once per sample, because every decision is taken at a sample that
+closes a sub-interval and every integral is a sum over steps.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from .events import REJECTED, LearnerEvent
+
+#: Samples this close to a boundary (s) count as on it (guards float rounding of k * dt).
+TIME_TOLERANCE = 1e-7
+
+
+class WindowedLearner(ABC):
+    """Base of learners that integrate sampled data over sub-intervals of windows.
+
+    Parameters
+    ----------
+    n_states, n_inputs
+        Dimensions of ``x`` and ``u``.
+    T
+        Window length (s).
+    n_sub
+        Sub-intervals per window.
+    max_gap
+        A step longer than this (s), or going back in time, is a break in the data:
+        the open window is dropped and a new one starts at the later sample.
+    """
+
+    def __init__(self, n_states: int, n_inputs: int, T: float, n_sub: int, max_gap: float) -> None:
+        self.n_states, self.n_inputs = int(n_states), int(n_inputs)
+        self.T, self.n_sub, self.max_gap = float(T), int(n_sub), float(max_gap)
+        self.h = self.T / self.n_sub
+        self._t_prev: float | None = None
+        self._x_prev: np.ndarray | None = None
+        self._window_start = 0.0
+        self._closed = 0
+        self._next_boundary = -np.inf
+
+    # ------------------------------------------------------------------ public
+    @property
+    def next_decision_time(self) -> float:
+        """Earliest sample time at which the policy may change (``-inf``: the next sample)."""
+        return self._next_boundary if self._x_prev is not None else -np.inf
+
+    @property
+    def window_start(self) -> float:
+        """Start time of the open window."""
+        return self._window_start
+
+    @property
+    def subintervals_closed(self) -> int:
+        """Finished sub-intervals of the open window."""
+        return self._closed
+
+    def observe(self, t: float, x: np.ndarray, u: np.ndarray) -> list[LearnerEvent]:
+        """Feed one sample; ``u`` was applied over the period that ended at ``t``."""
+        return self.observe_batch(np.array([t], float), np.asarray(x, float)[None, :], np.asarray(u, float).reshape(1, -1))
+
+    def observe_batch(self, t: np.ndarray, X: np.ndarray, U: np.ndarray) -> list[LearnerEvent]:
+        """Feed consecutive samples (times ``t (N,)``, states ``X (N, n)``, inputs ``U (N, m)``).
+
+        Returns the learner events taken at these samples, in time order.
+        """
+        t = np.asarray(t, float).reshape(-1)
+        X = np.asarray(X, float).reshape(t.shape[0], -1)
+        U = np.asarray(U, float).reshape(t.shape[0], -1)
+        if X.shape[1] != self.n_states or U.shape[1] != self.n_inputs:
+            raise ValueError(f"expected states of size {self.n_states} and inputs of size {self.n_inputs}, "
+                             f"got {X.shape[1]} and {U.shape[1]}")
+        events: list[LearnerEvent] = []
+        bad = ~(np.isfinite(t) & np.all(np.isfinite(X), axis=1) & np.all(np.isfinite(U), axis=1))
+        start = 0
+        for k in np.flatnonzero(bad):
+            events += self._feed(t[start:k], X[start:k], U[start:k])
+            events.append(self._interrupt(float(t[k]) if np.isfinite(t[k]) else float("nan"),
+                                          "non-finite sample: window dropped, weights reset to W0", True))
+            start = k + 1
+        events += self._feed(t[start:], X[start:], U[start:])
+        return events
+
+    def interrupt(self, t: float, reason: str, reset_weights: bool = False) -> LearnerEvent:
+        """Drop the open window (e.g. the plant state was reset); the next sample starts a new one.
+
+        With ``reset_weights`` the learner also returns to its stabilizing initial weights.
+        """
+        return self._interrupt(t, reason, reset_weights)
+
+    # ------------------------------------------------------------------ hooks
+    @abstractmethod
+    def _start_window(self, t: float, x: np.ndarray) -> None:
+        """A new window (and its first sub-interval) starts at sample ``(t, x)``."""
+
+    @abstractmethod
+    def _accumulate(self, x_prev: np.ndarray, dt: np.ndarray, X: np.ndarray, U: np.ndarray) -> None:
+        """Add the steps ``x_prev -> X[0] -> ... -> X[-1]`` (durations ``dt``, inputs ``U``)."""
+
+    @abstractmethod
+    def _finish_subinterval(self, t: float, x: np.ndarray, last: bool) -> tuple[list[LearnerEvent], bool]:
+        """Close the open sub-interval at ``(t, x)``; ``last`` = it is the window's n-th.
+
+        Returns ``(events, new_window)``: when ``new_window`` is true (always after the
+        last sub-interval, or on a restart) a fresh window starts at this sample.
+        """
+
+    @abstractmethod
+    def _on_interrupt(self, t: float, reason: str, reset_weights: bool) -> LearnerEvent:
+        """Reset after a break in the data; returns the event to report."""
+
+    # ---------------------------------------------------------------- internals
+    def _interrupt(self, t: float, reason: str, reset_weights: bool = False) -> LearnerEvent:
+        self._t_prev = self._x_prev = None
+        self._closed = 0
+        self._next_boundary = -np.inf
+        return self._on_interrupt(t, reason, reset_weights)
+
+    def _begin(self, t: float, x: np.ndarray) -> None:
+        self._t_prev, self._x_prev = t, x.copy()
+        self._window_start, self._closed = t, 0
+        self._next_boundary = t + self.h
+        self._start_window(t, x)
+
+    def _feed(self, t: np.ndarray, X: np.ndarray, U: np.ndarray) -> list[LearnerEvent]:
+        events: list[LearnerEvent] = []
+        i, N = 0, t.shape[0]
+        while i < N:
+            if self._x_prev is None:
+                self._begin(float(t[i]), X[i])
+                i += 1
+                continue
+            # first sample at or after the boundary closes the sub-interval
+            j = i + int(np.searchsorted(t[i:], self._next_boundary - TIME_TOLERANCE))
+            end = min(j, N - 1)
+            times = np.concatenate(([self._t_prev], t[i : end + 1]))
+            dt = np.diff(times)
+            gaps = np.flatnonzero((dt <= 0.0) | (dt > self.max_gap))
+            if gaps.size:
+                g = i + int(gaps[0])  # sample after the break
+                if g > i:
+                    self._accumulate(self._x_prev, dt[: g - i], X[i:g], U[i:g])
+                events.append(self._interrupt(float(t[g]), f"data break of {dt[g - i]:.3g} s: window dropped"))
+                i = g
+                continue
+            self._accumulate(self._x_prev, dt, X[i : end + 1], U[i : end + 1])
+            self._t_prev, self._x_prev = float(t[end]), X[end].copy()
+            if j <= end:
+                self._closed += 1
+                tj = float(t[j])
+                last = self._closed >= self.n_sub or tj >= self._window_start + self.T - TIME_TOLERANCE
+                new_events, new_window = self._finish_subinterval(tj, X[j], last)
+                events += new_events
+                if new_window or last:
+                    self._begin(tj, X[j])
+                else:  # next grid point after t_j (a sub-interval may span missed boundaries)
+                    k = int(np.floor((tj - self._window_start + TIME_TOLERANCE) / self.h)) + 1
+                    self._next_boundary = self._window_start + k * self.h
+            i = end + 1
+        return events
+
+
+def rejected_event(t: float, iteration: int, reason: str, weights: np.ndarray, gain: np.ndarray | None) -> LearnerEvent:
+    """A ``rejected`` event with no fit information."""
+    return LearnerEvent(t=t, iteration=iteration, kind=REJECTED, reason=reason, residual=float("nan"),
+                        residual_normalized=float("nan"), cond_phi=float("nan"), weights=weights.copy(),
+                        gain=None if gain is None else gain.copy())
