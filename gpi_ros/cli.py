@@ -40,6 +40,134 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    import os
+
+    from gpi_ros.process import node_command, ros_environment
+
+    command = node_command(args.node, args=args.node_args)
+    os.execve(command[0], command, ros_environment())
+    return 0  # not reached
+
+
+def _scenario_stack(args: argparse.Namespace, clock_mode: str, extra_subscribers: int):
+    from gpi_ros.core.scenario import load_scenario
+    from gpi_ros.stack import build_stack
+
+    scenario = load_scenario(args.scenario)
+    controllers = args.controllers.split(",") if args.controllers else None
+    return build_stack(scenario, layout=args.layout, clock_mode=clock_mode, controllers=controllers,
+                       namespace=args.namespace, select=args.select, extra_subscribers=extra_subscribers)
+
+
+def _cmd_params(args: argparse.Namespace) -> int:
+    stack = _scenario_stack(args, args.clock_mode, 0)
+    if args.output == "-":
+        import yaml
+
+        print(yaml.safe_dump(stack.params_document(), sort_keys=False, default_flow_style=None), end="")
+    else:
+        stack.write_params(Path(args.output))
+    return 0
+
+
+def _cmd_launch(args: argparse.Namespace) -> int:
+    from gpi_ros.launcher import default_run_dir, launch
+
+    stack = _scenario_stack(args, "lockstep" if args.fast else args.clock_mode, 0 if args.no_record else 1)
+    run_dir = Path(args.out) if args.out else default_run_dir(stack.scenario.name)
+    print(f"launching {len(stack.nodes)} nodes ({stack.layout}, {stack.clock_mode}) into {run_dir}",
+          file=sys.stderr)
+    result = launch(stack, run_dir, record=not args.no_record)
+    print(f"finished in {result.wall_time:.1f} s", file=sys.stderr)
+    if result.bag is not None:
+        print(f"recording: {result.bag}")
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from gpi_ros.analysis import analyze
+    from gpi_ros.launcher import launch
+
+    args.layout, args.namespace, args.select = "side_by_side", "/plant", None
+    stack = _scenario_stack(args, "lockstep" if args.fast else "realtime", 1)
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()):
+        import shutil
+
+        shutil.rmtree(out)
+    print(f"demo: {stack.scenario.name} through ROS 2 ({', '.join(stack.controllers)} side by side, "
+          f"{stack.clock_mode}), output in {out}", file=sys.stderr)
+    result = launch(stack, out)
+    print(f"run finished in {result.wall_time:.1f} s wall; analysing {result.bag}", file=sys.stderr)
+    analyze([result.bag], out / "analysis")
+    return 0
+
+
+def _service_call(args: argparse.Namespace, srv_type, service: str, request) -> int:
+    from gpi_ros.services import ServiceUnavailable, one_shot_call, service_name
+
+    name = service_name(args.ns, service)
+    try:
+        reply = one_shot_call(srv_type, name, request, timeout=args.timeout)
+    except ServiceUnavailable as exc:
+        print(f"gpi-ros {args.command}: {exc}", file=sys.stderr)
+        return 3
+    ok = getattr(reply, "success", getattr(reply, "ok", False))
+    print(f"{name}: {'ok' if ok else 'refused'}: {reply.message}")
+    return 0 if ok else 1
+
+
+def _cmd_damage(args: argparse.Namespace) -> int:
+    from gpi_ros.services import parse_assignments
+    from gpi_ros_interfaces.srv import InjectDamage
+
+    updates = parse_assignments(args.assignments)
+    request = InjectDamage.Request(names=list(updates), values=list(updates.values()), reset_state=args.reset,
+                                   x0=[float(v) for v in args.x0] if args.x0 else [], at_time=args.at)
+    return _service_call(args, InjectDamage, "inject_damage", request)
+
+
+def _cmd_switch(args: argparse.Namespace) -> int:
+    from gpi_ros_interfaces.srv import SelectController
+
+    return _service_call(args, SelectController, "select_controller", SelectController.Request(name=args.name))
+
+
+def _cmd_reset(args: argparse.Namespace) -> int:
+    from gpi_ros_interfaces.srv import ResetPlant
+
+    request = ResetPlant.Request(x0=[float(v) for v in args.x0] if args.x0 else [],
+                                 restore_parameters=args.restore)
+    return _service_call(args, ResetPlant, "reset", request)
+
+
+def _cmd_record(args: argparse.Namespace) -> int:
+    from gpi_ros.nodes.recorder import main as recorder_main
+
+    return int(recorder_main(args.recorder_args) or 0)
+
+
+def _cmd_analyze(args: argparse.Namespace) -> int:
+    from gpi_ros.analysis import main as analysis_main
+
+    return int(analysis_main(args.analysis_args) or 0)
+
+
+def _add_stack_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", help="scenario YAML, e.g. config/paper.yaml")
+    parser.add_argument("--controllers", help="comma-separated subset of the scenario's controllers")
+    parser.add_argument("--layout", choices=("side_by_side", "shared"), default="side_by_side",
+                        help="one plant per controller (default) or one plant shared by all controllers")
+    parser.add_argument("--namespace", default="/plant", help="plant namespace of the shared layout")
+    parser.add_argument("--select", help="shared layout: controller selected at start (default: the first)")
+
+
+def _add_service_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--ns", default="/plant", help="namespace of the plant_sim node (default /plant)")
+    parser.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the service")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``gpi-ros`` (one sub-parser per subcommand)."""
     parser = argparse.ArgumentParser(prog="gpi-ros", description=__doc__.splitlines()[0])
@@ -54,6 +182,59 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     sim.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
     sim.set_defaults(func=_cmd_sim)
+
+    run = sub.add_parser("run", help="run one node (pip-only 'ros2 run gpi_ros NODE'); pass --ros-args ...")
+    run.add_argument("node", choices=("plant_sim", "gpi_controller", "lqr_controller", "recorder"))
+    run.add_argument("node_args", nargs=argparse.REMAINDER, help="arguments for the node, e.g. --ros-args -p ...")
+    run.set_defaults(func=_cmd_run)
+
+    launch = sub.add_parser("launch", help="run a scenario through the ROS 2 nodes (pip-only 'ros2 launch')")
+    _add_stack_options(launch)
+    launch.add_argument("--clock-mode", choices=("realtime", "lockstep"), default="realtime")
+    launch.add_argument("--fast", action="store_true", help="lockstep: deterministic, as fast as possible")
+    launch.add_argument("--out", "-o", help="run directory (default runs/<scenario>-<time>)")
+    launch.add_argument("--no-record", action="store_true", help="do not record a bag")
+    launch.set_defaults(func=_cmd_launch)
+
+    demo = sub.add_parser("demo", help="the paper experiment through ROS 2: run, record, analyse, print J")
+    demo.add_argument("scenario", nargs="?", default="config/paper.yaml", help="scenario (default config/paper.yaml)")
+    demo.add_argument("--controllers", default="gpi,lqr", help="controllers side by side (default gpi,lqr)")
+    demo.add_argument("--fast", action="store_true", help="lockstep instead of real time")
+    demo.add_argument("--out", "-o", default="runs/demo", help="output directory (default runs/demo)")
+    demo.set_defaults(func=_cmd_demo)
+
+    params = sub.add_parser("params", help="write the ROS 2 parameter file of a scenario's nodes")
+    _add_stack_options(params)
+    params.add_argument("--clock-mode", choices=("realtime", "lockstep"), default="realtime")
+    params.add_argument("--output", "-o", default="-", help="file to write (default: stdout)")
+    params.set_defaults(func=_cmd_params)
+
+    damage = sub.add_parser("damage", help="inject damage: change plant parameters (e.g. k3=0.3)")
+    damage.add_argument("assignments", nargs="+", metavar="NAME=VALUE")
+    damage.add_argument("--reset", action="store_true", help="also reset the state (to x0 or --x0)")
+    damage.add_argument("--x0", nargs="+", type=float, help="state to reset to")
+    damage.add_argument("--at", type=float, default=0.0, help="simulation time to apply it (default: next period)")
+    _add_service_options(damage)
+    damage.set_defaults(func=_cmd_damage)
+
+    switch = sub.add_parser("switch", help="select the controller that drives the plant")
+    switch.add_argument("name", help='controller name (ForceCommand.source), "" for none')
+    _add_service_options(switch)
+    switch.set_defaults(func=_cmd_switch)
+
+    reset = sub.add_parser("reset", help="reset the plant state (and optionally its parameters)")
+    reset.add_argument("--x0", nargs="+", type=float, help="state to reset to (default: configured x0)")
+    reset.add_argument("--restore", action="store_true", help="also restore the nominal parameters")
+    _add_service_options(reset)
+    reset.set_defaults(func=_cmd_reset)
+
+    record = sub.add_parser("record", help="record topics into a rosbag2 (MCAP) folder", add_help=False)
+    record.add_argument("recorder_args", nargs=argparse.REMAINDER)
+    record.set_defaults(func=_cmd_record)
+
+    analyze = sub.add_parser("analyze", help="figures and summary from one or more bags", add_help=False)
+    analyze.add_argument("analysis_args", nargs=argparse.REMAINDER)
+    analyze.set_defaults(func=_cmd_analyze)
     return parser
 
 

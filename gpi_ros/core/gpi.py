@@ -105,6 +105,12 @@ class GpiConfig:
         Absolute cost added to each sub-interval's normalizer, for noisy sensors.
     min_window_cost
         Smallest accepted ``Σ Ψ̂_l`` of a window, for noisy sensors.
+    anchored
+        Fit on rows anchored at their window's start (``robust`` only; see
+        ``_Statistics.rows``); False: the paper's consecutive sub-interval rows.
+    memory
+        Windows of rows the robust fit uses (the newest ``memory * n`` sub-intervals since
+        the last restart); 1 = only the window just finished, as in the paper.
     max_gap
         Longest step (s) treated as data; longer ones drop the window (default ``T/n``).
     """
@@ -120,6 +126,8 @@ class GpiConfig:
     detect_consecutive: int = 2
     noise_floor: float = 0.0
     min_window_cost: float = 0.0
+    memory: int = 1
+    anchored: bool = True
     max_gap: float | None = None
 
     def validated(self, L: int) -> "GpiConfig":
@@ -139,34 +147,89 @@ class GpiConfig:
             cond_max=positive(self.cond_max, "cond_max"),
             detect_consecutive=integer(self.detect_consecutive, "detect_consecutive", minimum=1),
             noise_floor=positive(self.noise_floor, "noise_floor", allow_zero=True),
-            min_window_cost=positive(self.min_window_cost, "min_window_cost", allow_zero=True), max_gap=max_gap,
+            min_window_cost=positive(self.min_window_cost, "min_window_cost", allow_zero=True),
+            memory=integer(self.memory, "memory", minimum=1), max_gap=max_gap,
         )
 
 
 class _Statistics:
-    """Per-sub-interval integrals of one window (see the module docstring)."""
+    """Per-sub-interval integrals (module docstring), in a ring buffer of rows.
 
-    def __init__(self, rows: int, L: int, m: int) -> None:
-        self.phi_start = np.zeros((rows, L))
-        self.phi_end = np.zeros((rows, L))
-        self.q = np.zeros(rows)
-        self.uRu = np.zeros(rows)
-        self.Du = np.zeros((rows, L))
-        self.DD = np.zeros((rows, L, L))
+    The open row is at ``ptr``; :meth:`close` commits it. Committed rows stay valid
+    data for evaluating *any* policy until the dynamics change, so the robust
+    learner may fit on the rows of several windows (``memory``).
+    """
 
-    def clear_row(self, l: int, phi_start: np.ndarray) -> None:
+    def __init__(self, capacity: int, L: int, m: int) -> None:
+        self.capacity = capacity
+        self.phi_start = np.zeros((capacity, L))
+        self.phi_end = np.zeros((capacity, L))
+        self.q = np.zeros(capacity)
+        self.uRu = np.zeros(capacity)
+        self.Du = np.zeros((capacity, L))
+        self.DD = np.zeros((capacity, L, L))
+        self.window = np.zeros(capacity, dtype=np.int64)  # window number of each row
+        self.ptr = 0      # open row
+        self.count = 0    # committed rows
+        self.last = -1    # most recently committed row
+        self.window_number = 0
+
+    def open(self, phi_start: np.ndarray, new_window: bool) -> None:
+        """Start a row at ``ptr`` (dropping the oldest committed row if the buffer is full)."""
+        l = self.ptr
+        if self.count >= self.capacity:
+            self.count = self.capacity - 1
+        self.window_number += int(new_window)
+        self.window[l] = self.window_number
         self.phi_start[l] = phi_start
         self.q[l] = self.uRu[l] = 0.0
         self.Du[l] = 0.0
         self.DD[l] = 0.0
 
-    def rows(self, k: int, E: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """``(Φ̂, Ψ̂)`` of the first ``k`` rows; ``E=None``: the paper's literal rows."""
-        dphi = self.phi_start[:k] - self.phi_end[:k]
+    def close(self, phi_end: np.ndarray) -> None:
+        """Commit the open row with the end state's features."""
+        self.phi_end[self.ptr] = phi_end
+        self.last = self.ptr
+        self.count = min(self.count + 1, self.capacity)
+        self.ptr = (self.ptr + 1) % self.capacity
+
+    def clear(self) -> None:
+        """Forget every committed row (the dynamics changed)."""
+        self.count = 0
+
+    def rows(self, E: np.ndarray | None, recent: int | None = None,
+             anchored: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """``(Φ̂, Ψ̂)`` of the ``recent`` last committed rows (all if None), oldest first.
+
+        ``E`` is the evaluated policy's weights; ``E=None`` gives the paper's literal
+        rows ``(φ(x_l) - φ(x_{l+1}), J_l)``. With ``anchored`` each row covers
+        ``[t_start, t_{l+1}]`` of its window instead of ``[t_l, t_{l+1}]``: the same
+        equations (an invertible recombination), but the measurement noise of each
+        boundary state no longer enters two consecutive rows with opposite signs, so
+        least squares on them is the generalized least squares for that noise.
+        """
+        k = self.count if recent is None else min(recent, self.count)
+        idx = (self.ptr - k + np.arange(k)) % self.capacity
+        dphi = self.phi_start[idx] - self.phi_end[idx]
         if E is None:
-            return dphi, self.q[:k] + self.uRu[:k]
-        DDE = self.DD[:k] @ E
-        return dphi + self.Du[:k] + 0.5 * DDE, self.q[:k] + 0.25 * (DDE @ E)
+            Phi, Psi = dphi, self.q[idx] + self.uRu[idx]
+        else:
+            DDE = self.DD[idx] @ E
+            Phi, Psi = dphi + self.Du[idx] + 0.5 * DDE, self.q[idx] + 0.25 * (DDE @ E)
+        if anchored and k:
+            Phi, Psi = _cumulative_by_group(Phi, self.window[idx]), _cumulative_by_group(Psi, self.window[idx])
+        return Phi, Psi
+
+
+def _cumulative_by_group(values: np.ndarray, groups: np.ndarray) -> np.ndarray:
+    """Running sums of ``values`` (along axis 0) restarting where ``groups`` changes."""
+    total = np.cumsum(values, axis=0)
+    starts = np.flatnonzero(np.r_[True, groups[1:] != groups[:-1]])
+    offsets = np.zeros_like(total)
+    before = np.where(starts[:, None] > 0, total[starts - 1].reshape(len(starts), -1), 0.0)
+    lengths = np.diff(np.r_[starts, len(groups)])
+    offsets = np.repeat(before, lengths, axis=0).reshape(total.shape)
+    return total - offsets
 
 
 class GpiLearner(WindowedLearner):
@@ -211,7 +274,8 @@ class GpiLearner(WindowedLearner):
         # D(x) = D_map' x in the linear-quadratic case (rows: D(e_i) flattened)
         self._D_map = (np.stack([(basis.gradient(e[None, :])[0] @ self.B).ravel() for e in np.eye(n)])
                        if self._linear else None)
-        self._stats = _Statistics(self.config.n, L, m)
+        memory = 1 if self.config.mode == "paper" else self.config.memory
+        self._stats = _Statistics(self.config.n * memory + 1, L, m)
         self._prev_D: np.ndarray | None = None  # D(x_prev), cached between batches
         self.iteration = 0
         self.weights = self.W0.copy()          # policy weights: u = -½R⁻¹D(x)'W
@@ -268,13 +332,13 @@ class GpiLearner(WindowedLearner):
         return np.einsum("kln,knm->klm", G, gx)
 
     def _start_window(self, t: float, x: np.ndarray) -> None:
-        self._stats.clear_row(0, self.basis.features(x[None, :])[0])
+        self._stats.open(self.basis.features(x[None, :])[0], new_window=True)
         self._prev_D = self._input_gradient(x[None, :])[0]
 
     def _accumulate(self, x_prev: np.ndarray, dt: np.ndarray, X: np.ndarray, U: np.ndarray) -> None:
         """Trapezoidal rule on the state terms, exact on the held input (module docstring)."""
-        row = self._closed
         S = self._stats
+        row = S.ptr
         D = self._input_gradient(X)                                   # (N, L, m)
         Dall = np.concatenate((self._prev_D[None], D))                # at x_prev, X[0], ..., X[-1]
         Xall = np.concatenate((x_prev[None], X))
@@ -289,18 +353,17 @@ class GpiLearner(WindowedLearner):
 
     # --------------------------------------------------------------- decisions
     def _finish_subinterval(self, t: float, x: np.ndarray, last: bool) -> tuple[list[LearnerEvent], bool]:
-        row = self._closed - 1
         phi = self.basis.features(x[None, :])[0]
-        self._stats.phi_end[row] = phi
+        self._stats.close(phi)
         events: list[LearnerEvent] = []
         if self.config.mode == "robust" and self._value_of is not None:
-            restart = self._detect(t, row)
+            restart = self._detect(t, self._stats.last)
             if restart is not None:
                 return [restart], True
         if last:
             events.append(self._decide(t))
         else:
-            self._stats.clear_row(row + 1, phi)
+            self._stats.open(phi, new_window=False)
         return events, False
 
     def _detect(self, t: float, row: int) -> LearnerEvent | None:
@@ -323,6 +386,7 @@ class GpiLearner(WindowedLearner):
         return self._restart(t, reason, abs(float(eps)), float(ratio), float("nan"))
 
     def _restart(self, t: float, reason: str, residual: float, normalized: float, cond: float) -> LearnerEvent:
+        self._stats.clear()
         self.weights = self.W0.copy()
         self._value_of = None
         self._above = 0
@@ -343,7 +407,7 @@ class GpiLearner(WindowedLearner):
 
     def _decide_paper(self, t: float) -> LearnerEvent:
         """Steps 2-5 of the paper's procedure, literally."""
-        Phi, Psi = self._stats.rows(self._closed, None)
+        Phi, Psi = self._stats.rows(None, recent=self._closed)
         eps = Psi - Phi @ self.weights
         r = float(np.linalg.norm(eps))
         normalized = r / max(float(np.linalg.norm(Psi)), np.finfo(float).tiny)
@@ -361,8 +425,7 @@ class GpiLearner(WindowedLearner):
 
     def _decide_robust(self, t: float) -> LearnerEvent:
         c = self.config
-        k = self._closed
-        Phi, Psi = self._stats.rows(k, self.weights)
+        Phi, Psi = self._stats.rows(self.weights, recent=self._closed, anchored=c.anchored)
         eps = Psi - Phi @ self.weights
         r = float(np.linalg.norm(eps))
         normalized = r / max(float(np.linalg.norm(Psi)), np.finfo(float).tiny)
@@ -375,7 +438,7 @@ class GpiLearner(WindowedLearner):
         problem = ""
         sweeps = 0
         for _ in range(c.sweeps):
-            Phi, Psi = self._stats.rows(k, E)
+            Phi, Psi = self._stats.rows(E, anchored=c.anchored)
             W, cond, problem = self._fit(Phi, Psi)
             if problem:
                 break
@@ -418,8 +481,9 @@ class GpiLearner(WindowedLearner):
         if isinstance(self.basis, QuadraticBasis):
             return bool(np.min(np.linalg.eigvalsh(self.basis.to_matrix(W))) > 0.0)
         S = self._stats
-        X_values = np.concatenate((S.phi_start[: self._closed], S.phi_end[: self._closed])) @ W
-        return bool(np.all(X_values > 0.0))
+        idx = (S.ptr - 1 - np.arange(S.count)) % S.capacity
+        values = np.concatenate((S.phi_start[idx], S.phi_end[idx])) @ W
+        return bool(np.all(values > 0.0))
 
     def _on_interrupt(self, t: float, reason: str, reset_weights: bool) -> LearnerEvent:
         self._above = 0

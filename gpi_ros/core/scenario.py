@@ -181,16 +181,27 @@ def build_controller(spec: ControllerSpec, scenario: Scenario) -> Controller:
         return LinearFeedback(lqr(nominal[0], nominal[1], Q, R).K)
     # gpi: the learner knows B (the paper's assumption) but never A
     B = as_matrix(opts["B"], f"{where}.B", (scenario.plant.n, scenario.plant.m)) if "B" in opts else nominal[1]
-    basis = QuadraticBasis(scenario.plant.n)
-    config = GpiConfig(**{k: v for k, v in opts.items() if k in _GPI_FIELDS})
     try:
-        if "W0" in opts:
-            W0 = as_vector(opts["W0"], "W0", basis.L)
-        else:
-            W0 = weights_from_gain(basis, B, scenario.R, opts["initial_gain"])
-        return GpiLearner(basis, B, scenario.Q, scenario.R, W0, config)
+        return make_gpi_learner(opts, B, scenario.Q, scenario.R)
     except ConfigError as exc:
         raise exc.under(where) from None
+
+
+def make_gpi_learner(options: Mapping[str, Any], B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> GpiLearner:
+    """A GPI learner from option values (scenario entry or node parameters).
+
+    ``options`` holds :class:`GpiConfig` fields plus ``W0`` (weights) or
+    ``initial_gain`` (``K0``, shape ``(m, n)``); other keys are ignored.
+    """
+    basis = QuadraticBasis(B.shape[0])
+    config = GpiConfig(**{k: v for k, v in options.items() if k in _GPI_FIELDS})
+    if options.get("W0") is not None and len(options["W0"]):
+        W0 = as_vector(options["W0"], "W0", basis.L)
+    elif options.get("initial_gain") is not None:
+        W0 = weights_from_gain(basis, B, R, options["initial_gain"])
+    else:
+        raise ConfigError("W0", "give W0 (weights) or initial_gain (K0)")
+    return GpiLearner(basis, B, Q, R, W0, config)
 
 
 # ----------------------------------------------------------------- helpers

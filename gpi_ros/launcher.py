@@ -1,0 +1,135 @@
+"""``gpi-ros launch``: run a scenario through the real ROS 2 nodes, one process per node.
+
+The pip-only stand-in for ``ros2 launch`` (``launch/*.launch.py`` do the same on a
+full ROS 2 install). Steps:
+
+1. write the stack's parameter file (``<run>/params.yaml``) and start the recorder
+   (optional), the controllers and the plants as separate OS processes;
+2. schedule every scenario event on every plant through its ``inject_damage``
+   service (``at_time`` = the event time, so a lockstep run is deterministic);
+3. print a progress line until every plant has published its ``duration``;
+4. stop the controllers and the recorder (SIGINT, bounded) and report.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from gpi_ros.core.errors import GpiRosError
+from gpi_ros.nodes.common import from_time
+from gpi_ros.process import ProcessGroup
+from gpi_ros.services import call_service, service_name
+from gpi_ros.stack import Stack
+from rosgraph_msgs.msg import Clock
+from gpi_ros_interfaces.srv import InjectDamage
+
+
+class LaunchError(GpiRosError):
+    """A node failed to start or the run did not finish in time."""
+
+
+@dataclass
+class LaunchResult:
+    """What a launch produced."""
+
+    run_dir: Path
+    bag: Path | None
+    wall_time: float
+    exit_codes: dict[str, int]
+
+
+def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: bool = True,
+           timeout: float | None = None) -> LaunchResult:
+    """Run ``stack`` to completion; see the module docstring."""
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    params = stack.write_params(run_dir / "params.yaml")
+    bag = run_dir / "bag" if record else None
+    duration = stack.scenario.duration
+    if timeout is None:  # generous: lockstep speed depends on the machine
+        timeout = 30.0 + (3.0 if stack.clock_mode == "realtime" else 10.0) * duration
+    group = ProcessGroup(run_dir / "logs")
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("gpi_ros_launcher", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    last: dict[str, float] = {ns: -1.0 for ns in stack.plants}
+
+    def watcher(ns: str):
+        def on_progress(msg: Clock) -> None:
+            last[ns] = from_time(msg.clock)
+        return on_progress
+
+    for ns in stack.plants:  # the plants' low-rate progress topic, not the 1 kHz state
+        node.create_subscription(Clock, f"{ns}/progress", watcher(ns), 10)
+    start = time.monotonic()
+    try:
+        if bag is not None:
+            if bag.exists():
+                raise LaunchError(f"{bag} exists already: choose another --out directory")
+            group.start_node("recorder", "recorder", args=["--all", "-o", str(bag)])
+        plants = []
+        for spec in stack.nodes:  # controllers first, so the plants find them
+            if spec.executable != "plant_sim":
+                group.start_node(spec.label, spec.executable, spec.ros_args(params))
+        for spec in stack.nodes:
+            if spec.executable == "plant_sim":
+                plants.append(group.start_node(spec.label, spec.executable, spec.ros_args(params)))
+        for event in stack.scenario.events:
+            request = InjectDamage.Request(names=list(event.set), values=list(event.set.values()),
+                                           reset_state=event.reset_state,
+                                           x0=[] if event.x0 is None else list(event.x0), at_time=event.t)
+            for ns in stack.plants:
+                reply = call_service(executor, node, InjectDamage, service_name(ns, "inject_damage"), request,
+                                     timeout=20.0)
+                if not reply.success:
+                    raise LaunchError(f"{ns}: damage refused: {reply.message}")
+                _say(progress, f"{ns}: scheduled {reply.message}")
+        deadline = start + timeout
+        next_print = 0.0
+        while any(p.running() for p in plants):
+            executor.spin_once(timeout_sec=0.1)
+            for proc in group.processes:
+                code = proc.popen.poll()
+                if code not in (None, 0):
+                    raise LaunchError(f"{proc.name} exited with code {code}:\n{proc.log()[-4000:]}")
+            now = time.monotonic()
+            if now > deadline:
+                raise LaunchError(f"run did not finish within {timeout:g} s\n{group.logs()[-6000:]}")
+            if progress and now >= next_print:
+                next_print = now + 2.0
+                t = min(last.values())
+                wall = now - start
+                print(f"\r  sim t = {max(t, 0.0):6.2f} / {duration:g} s   wall {wall:6.1f} s   "
+                      f"({max(t, 0.0) / wall if wall > 0 else 0:.2f}x real time)", end="", file=sys.stderr,
+                      flush=True)
+        if progress:
+            print(file=sys.stderr)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        codes = group.stop(grace=5.0)
+    wall = time.monotonic() - start
+    failed = {name: code for name, code in codes.items() if code not in (0, -2, 130)}
+    if failed:
+        raise LaunchError(f"nodes exited with errors {failed}\n{group.logs()[-6000:]}")
+    return LaunchResult(run_dir, bag, wall, codes)
+
+
+def _say(enabled: bool, text: str) -> None:
+    if enabled:
+        print(text, file=sys.stderr, flush=True)
+
+
+def default_run_dir(name: str) -> Path:
+    """``runs/<name>-<timestamp>`` under the current directory."""
+    return Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"

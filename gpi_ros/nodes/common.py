@@ -1,0 +1,170 @@
+"""Glue shared by the ROS 2 nodes: parameters, QoS, message conversion, ``main``.
+
+Nothing here computes control: it turns parameters and messages into the core's
+arrays and objects and back.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from gpi_ros.core.errors import ConfigError
+from gpi_ros.core.scenario import build_plant, weight_matrix
+from gpi_ros.core.validation import check_pd, check_psd
+from plant_sim.models import Plant
+
+#: State and command streams: reliable, and deep enough that a recorder or a slow
+#: subscriber never loses a 1 kHz sample while it catches up.
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+#: Latched topics (plant_params): late joiners get the last message.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Diagnostics (gpi_status): reliable, a short history.
+STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+
+_TYPES = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER, float: Parameter.Type.DOUBLE,
+          str: Parameter.Type.STRING}
+
+
+def declare(node: Node, name: str, default: Any, description: str, read_only: bool = False) -> Any:
+    """Declare a parameter with a default and a description; return its value.
+
+    ``default`` may be a ``Parameter.Type`` for an optional array without default;
+    the value is then None unless the parameter was given.
+    """
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    param = node.declare_parameter(name, default, descriptor)
+    try:
+        value = param.value
+    except Exception:  # rclpy raises ParameterUninitializedException for typed, unset parameters
+        return None
+    return list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else value
+
+
+def param_value(node: Node, name: str) -> Any:
+    """Current value of a declared parameter (None if typed and unset)."""
+    try:
+        value = node.get_parameter(name).value
+    except Exception:
+        return None
+    return list(value) if hasattr(value, "__len__") and not isinstance(value, str) else value
+
+
+def declare_plant(node: Node, prefix: str = "plant") -> Plant:
+    """Declare the plant-model parameters and build the core model.
+
+    ``<prefix>.type`` is ``mass_spring`` (``masses``, ``springs``, ``actuated``) or
+    ``linear`` (``a``: n*n row-major, ``b``: n*m row-major, ``n``). Defaults: the
+    seed paper's healthy plant (eq. 28, 30).
+    """
+    kind = declare(node, f"{prefix}.type", "mass_spring", "plant model: mass_spring or linear", read_only=True)
+    masses = declare(node, f"{prefix}.masses", [1.0, 1.0], "mass_spring: masses m1..mN (kg)", read_only=True)
+    springs = declare(node, f"{prefix}.springs", [1.0, 1.0, 30.0],
+                      "mass_spring: stiffnesses k1..k{N+1} (N/m), wall-m1, ..., mN-wall", read_only=True)
+    actuated = declare(node, f"{prefix}.actuated", [2], "mass_spring: 1-based masses the force acts on",
+                       read_only=True)
+    a = declare(node, f"{prefix}.a", Parameter.Type.DOUBLE_ARRAY, "linear: A, n*n values row-major", read_only=True)
+    b = declare(node, f"{prefix}.b", Parameter.Type.DOUBLE_ARRAY, "linear: B, n*m values row-major", read_only=True)
+    n = declare(node, f"{prefix}.n", 0, "linear: state dimension n", read_only=True)
+    try:
+        if kind == "linear":
+            n = int(n)
+            if n < 1 or a is None or b is None or len(a) != n * n or len(b) % n:
+                raise ConfigError(f"{prefix}.a", f"expected n >= 1, n*n values in a and a multiple of n in b "
+                                  f"(n = {n}, len(a) = {0 if a is None else len(a)}, len(b) = {0 if b is None else len(b)})")
+            return build_plant({"type": "linear", "A": np.reshape(a, (n, n)), "B": np.reshape(b, (n, len(b) // n))})
+        return build_plant({"type": kind, "masses": masses, "springs": springs, "actuated": [int(i) for i in actuated]})
+    except ConfigError as exc:
+        raise exc if exc.field.startswith(prefix) else ConfigError(exc.field.replace("plant", prefix, 1), exc.detail)
+
+
+def declare_cost(node: Node, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Declare ``cost.q`` and ``cost.r`` (a diagonal or a full row-major matrix) and validate them."""
+    q = declare(node, "cost.q", [1.0] * n, "state weight Q: n diagonal values or n*n row-major (eq. 2)",
+                read_only=True)
+    r = declare(node, "cost.r", [1.0] * m, "input weight R: m diagonal values or m*m row-major (eq. 2)",
+                read_only=True)
+    Q = flat_weight(q, "cost.q", n)
+    R = flat_weight(r, "cost.r", m)
+    check_psd(Q, "cost.q")
+    check_pd(R, "cost.r")
+    return Q, R
+
+
+def flat_weight(values: Sequence[float], name: str, size: int) -> np.ndarray:
+    """A weight matrix from a flat list: ``size`` diagonal values or ``size*size`` row-major."""
+    values = list(values)
+    if len(values) == size * size and size > 1:
+        return weight_matrix(np.reshape(values, (size, size)).tolist(), name, size)
+    return weight_matrix(values, name, size)
+
+
+def flat_matrix(values: Sequence[float] | None, name: str, rows: int, cols: int) -> np.ndarray:
+    """A ``rows x cols`` matrix from ``rows*cols`` row-major values."""
+    if values is None or len(values) != rows * cols:
+        raise ConfigError(name, f"expected {rows * cols} values ({rows} x {cols} row-major), "
+                                f"got {0 if values is None else len(values)}")
+    M = np.asarray(values, float).reshape(rows, cols)
+    if not np.all(np.isfinite(M)):
+        raise ConfigError(name, "contains NaN or infinity")
+    return M
+
+
+def rejected(reason: str) -> SetParametersResult:
+    """A parameter-set rejection with its reason."""
+    return SetParametersResult(successful=False, reason=reason)
+
+
+def accepted() -> SetParametersResult:
+    """A parameter-set acceptance."""
+    return SetParametersResult(successful=True)
+
+
+def to_time(msg_time, seconds: float) -> None:
+    """Fill a ``builtin_interfaces/Time`` from seconds."""
+    ns = int(round(seconds * 1e9))
+    msg_time.sec, msg_time.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+
+
+def from_time(msg_time) -> float:
+    """Seconds of a ``builtin_interfaces/Time``."""
+    return msg_time.sec + 1e-9 * msg_time.nanosec
+
+
+def spin(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """``rclpy.init``, build the node, spin until shutdown; a clean exit on Ctrl-C / SIGTERM.
+
+    A node that cannot start because of a bad parameter prints the error and exits 2.
+    """
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = make_node()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return 0

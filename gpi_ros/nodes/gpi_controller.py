@@ -1,0 +1,176 @@
+"""``gpi_controller``: the learning controller node (wraps :class:`gpi_ros.core.gpi.GpiLearner`).
+
+Subscribes ``state`` (PlantState); publishes ``command`` (ForceCommand, one per state
+sample, ``source`` = parameter ``name``) and ``gpi_status`` (GpiStatus, at every
+learner event and every ``status_period`` s of simulation time).
+
+Learning while not selected: in ``robust`` mode the learner's regression rows carry
+the off-policy correction ``∫ ∇φ B (u - μ)`` (known ``B``), so the samples stay
+correct data whatever controller drove the plant, and the learner keeps learning
+from the applied inputs. The ``paper`` mode's rows are only valid on-policy, so it
+pauses (drops its window) while another controller's force is applied.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from rclpy.node import Node
+
+from gpi_ros.core.errors import ConfigError
+from gpi_ros.core.events import LearnerEvent
+from gpi_ros.core.gpi import GpiConfig
+from gpi_ros.core.scenario import make_gpi_learner
+from gpi_ros.nodes.common import (STATUS_QOS, STREAM_QOS, accepted, declare, declare_cost, flat_matrix,
+                                  from_time, rejected, spin)
+from gpi_ros_interfaces.msg import ForceCommand, GpiStatus, PlantState
+
+FLAG_STATE_RESET = PlantState.FLAG_STATE_RESET
+_DEFAULTS = GpiConfig()
+LEARNER_PARAMS = {
+    "T": (_DEFAULTS.T, "window length T (s): weights re-fitted every T (paper 6.6)"),
+    "n": (_DEFAULTS.n, "sub-intervals per window, >= L = n_x(n_x+1)/2 (paper 30)"),
+    "delta1": (_DEFAULTS.delta1, "halt threshold (paper 1e-10; robust: normalized)"),
+    "delta2": (_DEFAULTS.delta2, "restart threshold (paper 1; robust: normalized per sub-interval)"),
+    "mode": (_DEFAULTS.mode, "paper (literal sec. 4.3) or robust (docs/algorithm.md)"),
+    "sweeps": (_DEFAULTS.sweeps, "robust: policy-improvement sweeps per window"),
+    "sweep_tol": (_DEFAULTS.sweep_tol, "robust: relative weight change that ends the sweeps"),
+    "cond_max": (_DEFAULTS.cond_max, "robust: largest accepted cond(Phi)"),
+    "detect_consecutive": (_DEFAULTS.detect_consecutive, "robust: sub-intervals above delta2 that mean a change"),
+    "noise_floor": (_DEFAULTS.noise_floor, "robust: absolute cost added to the detection normalizer"),
+    "min_window_cost": (_DEFAULTS.min_window_cost, "robust: smallest accepted window cost"),
+    "memory": (_DEFAULTS.memory, "robust: windows of rows used by each fit"),
+    "anchored": (_DEFAULTS.anchored, "robust: fit on rows anchored at the window start"),
+}
+
+
+class GpiControllerNode(Node):
+    """Feeds every state sample to the learner and answers it with the learner's policy."""
+
+    def __init__(self) -> None:
+        super().__init__("gpi_controller")
+        self.name = declare(self, "name", "gpi", "controller name: ForceCommand.source", read_only=True)
+        n = declare(self, "model.n", 4, "state dimension", read_only=True)
+        m = declare(self, "model.m", 1, "input dimension", read_only=True)
+        b = declare(self, "model.b", [0.0, 0.0, 0.0, 1.0], "input matrix B, n*m row-major (the only model "
+                    "knowledge GPI needs)", read_only=True)
+        self.B = flat_matrix(b, "model.b", n, m)
+        self.Q, self.R = declare_cost(self, n, m)
+        W0 = declare(self, "W0", [0.0] * 9 + [4.0] if n == 4 else [0.0] * (n * (n + 1) // 2),
+                     "initial weights (eq. 35); their policy must be stabilizing")
+        gain0 = declare(self, "initial_gain", [0.0], "initial gain K0 (m*n row-major); used when W0 is empty")
+        self.options = {"W0": W0 or None, "initial_gain": None if W0 else flat_matrix(gain0, "initial_gain", m, n)}
+        for key, (default, text) in LEARNER_PARAMS.items():
+            self.options[key] = declare(self, f"learner.{key}", default, text)
+        self.status_period = declare(self, "status_period", 1.0, "simulation seconds between periodic gpi_status")
+        self.honor_reset = declare(self, "honor_state_reset", True,
+                                   "drop the learning window when the plant reports a state reset (a jump is "
+                                   "not dynamics)")
+        self.learner = make_gpi_learner(self.options, self.B, self.Q, self.R)
+        self.n, self.m = n, m
+
+        self.command_pub = self.create_publisher(ForceCommand, "command", STREAM_QOS)
+        self.status_pub = self.create_publisher(GpiStatus, "gpi_status", STATUS_QOS)
+        self.create_subscription(PlantState, "state", self._on_state, STREAM_QOS)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._cmd = ForceCommand()
+        self._cmd.source = self.name
+        self._last_seq = -1
+        self._next_status = 0.0
+        self._paused = False
+        self.bad_messages = 0
+        self.get_logger().info(f"gpi_controller {self.name!r}: mode={self.learner.config.mode} "
+                               f"T={self.learner.config.T:g} n={self.learner.config.n}")
+
+    # -------------------------------------------------------------- control
+    def _on_state(self, msg: PlantState) -> None:
+        if msg.seq <= self._last_seq:
+            return  # duplicate or stale sample
+        x = np.asarray(msg.x, float)
+        u = np.asarray(msg.u_applied, float)
+        if x.shape != (self.n,) or u.shape != (self.m,) or not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+            self.bad_messages += 1
+            self.get_logger().warning(
+                f"ignored state seq {msg.seq}: expected {self.n} finite states and {self.m} finite inputs, "
+                f"got {x.shape[0]} and {u.shape[0]} (finite: {bool(np.all(np.isfinite(x)))})",
+                throttle_duration_sec=1.0)
+            return
+        self._last_seq = msg.seq
+        t = from_time(msg.header.stamp)
+        events: list[LearnerEvent] = []
+        if self.honor_reset and msg.flags & FLAG_STATE_RESET:
+            events += self.learner.notify_state_reset(t)
+        if self.learner.config.mode == "paper" and msg.seq > 0 and msg.controller != self.name:
+            if not self._paused:  # on-policy rows only: pause while another force is applied
+                self._paused = True
+                events.append(self.learner.interrupt(t, f"paused: force applied by {msg.controller or 'nobody'}"))
+        else:
+            self._paused = False
+            events += self.learner.observe(t, x, u)
+        u_next = self.learner.act(t, x)
+        cmd = self._cmd
+        cmd.header.stamp = msg.header.stamp
+        cmd.state_seq = msg.seq
+        cmd.u = u_next.tolist()
+        self.command_pub.publish(cmd)
+        for event in events:  # after the command: diagnostics never delay control
+            self._publish_status(msg, event.kind, event)
+        if t >= self._next_status:
+            self._next_status = t + self.status_period
+            self._publish_status(msg, GpiStatus.EVENT_STATUS, None)
+
+    def _publish_status(self, state: PlantState, kind: str, event: LearnerEvent | None) -> None:
+        status = GpiStatus()
+        status.header.stamp = state.header.stamp
+        status.source = self.name
+        status.iteration = self.learner.iteration
+        status.event = kind
+        status.reason = "" if event is None else event.reason
+        status.residual = math.nan if event is None else float(event.residual)
+        status.residual_normalized = (float(self.learner.last_residual_normalized) if event is None
+                                      else float(event.residual_normalized))
+        status.cond_phi = math.nan if event is None else float(event.cond_phi)
+        status.weights = self.learner.weights.tolist()
+        gain = self.learner.gain
+        if gain is not None:
+            status.gain = gain.ravel().tolist()
+            status.gain_rows, status.gain_cols = gain.shape
+        self.status_pub.publish(status)
+
+    # ----------------------------------------------------------- parameters
+    def _on_set_parameters(self, params):
+        """Validate learner parameters together; a valid change restarts the learner from W0."""
+        options = dict(self.options)
+        for p in params:
+            if p.name.startswith("learner."):
+                key = p.name.split(".", 1)[1]
+                if key in LEARNER_PARAMS:
+                    options[key] = p.value
+            elif p.name == "W0":
+                options["W0"] = list(p.value)
+            elif p.name in ("status_period",):
+                if not (isinstance(p.value, float) and p.value > 0):
+                    return rejected(f"status_period: expected a positive number of seconds, got {p.value!r}")
+        try:
+            learner = make_gpi_learner(options, self.B, self.Q, self.R)
+        except (ConfigError, TypeError) as exc:
+            return rejected(f"learner.{exc}" if isinstance(exc, ConfigError) and exc.field in LEARNER_PARAMS
+                            else str(exc))
+        if options != self.options:
+            self.options, self.learner = options, learner
+            self._paused = False
+            self.get_logger().info("learner parameters changed: learner restarted from W0")
+        for p in params:
+            if p.name == "status_period":
+                self.status_period = p.value
+        return accepted()
+
+
+def main(args=None) -> int:
+    """``ros2 run gpi_ros gpi_controller`` / ``gpi-ros run gpi_controller``."""
+    return spin(GpiControllerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,71 @@
+"""``lqr_controller``: fixed state feedback ``u = -Kx`` (wraps :class:`gpi_ros.core.controllers.LinearFeedback`).
+
+``K`` is the LQR gain of the configured model (eq. 4-5, python-control), designed
+once at start and never re-designed: the baseline the seed paper compares GPI
+with. Giving ``K`` explicitly makes it any fixed linear law (e.g. the damping law
+``u = -4 x2'`` of eq. 36).
+
+Subscribes ``state`` (PlantState); publishes ``command`` (ForceCommand, ``source`` =
+parameter ``name``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from rclpy.node import Node
+
+from gpi_ros.core.controllers import LinearFeedback
+from gpi_ros.core.lqr import lqr
+from gpi_ros.nodes.common import STREAM_QOS, declare, declare_cost, declare_plant, flat_matrix, from_time, spin
+from gpi_ros.core.errors import ConfigError
+from gpi_ros_interfaces.msg import ForceCommand, PlantState
+
+
+class LqrControllerNode(Node):
+    """Answers every state sample with ``u = -Kx``."""
+
+    def __init__(self) -> None:
+        super().__init__("lqr_controller")
+        self.name = declare(self, "name", "lqr", "controller name: ForceCommand.source", read_only=True)
+        plant = declare_plant(self, "model")
+        Q, R = declare_cost(self, plant.n, plant.m)
+        K = declare(self, "K", [0.0], "fixed gain K (m*n row-major); [0.0] = LQR of the model", read_only=True)
+        if len(K) == plant.m * plant.n:
+            gain = flat_matrix(K, "K", plant.m, plant.n)
+        elif K == [0.0]:
+            model = plant.linearization()
+            if model is None:
+                raise ConfigError("model.type", "the LQR design needs a linear model")
+            gain = lqr(model[0], model[1], Q, R).K
+        else:
+            raise ConfigError("K", f"expected {plant.m * plant.n} values (m x n row-major), got {len(K)}")
+        self.controller = LinearFeedback(gain)
+        self.n, self.m = plant.n, plant.m
+        self.command_pub = self.create_publisher(ForceCommand, "command", STREAM_QOS)
+        self.create_subscription(PlantState, "state", self._on_state, STREAM_QOS)
+        self._cmd = ForceCommand()
+        self._cmd.source = self.name
+        self.bad_messages = 0
+        self.get_logger().info(f"lqr_controller {self.name!r}: K = {np.array2string(gain, precision=4)}")
+
+    def _on_state(self, msg: PlantState) -> None:
+        x = np.asarray(msg.x, float)
+        if x.shape != (self.n,) or not np.all(np.isfinite(x)):
+            self.bad_messages += 1
+            self.get_logger().warning(f"ignored state seq {msg.seq}: expected {self.n} finite values, "
+                                      f"got {x.shape[0]}", throttle_duration_sec=1.0)
+            return
+        cmd = self._cmd
+        cmd.header.stamp = msg.header.stamp
+        cmd.state_seq = msg.seq
+        cmd.u = self.controller.act(from_time(msg.header.stamp), x).tolist()
+        self.command_pub.publish(cmd)
+
+
+def main(args=None) -> int:
+    """``ros2 run gpi_ros lqr_controller`` / ``gpi-ros run lqr_controller``."""
+    return spin(LqrControllerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,147 @@
+"""Starting and stopping ROS 2 node processes (the pip-only stand-in for ``ros2 launch``).
+
+Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (loopback only) and
+the caller's ``ROS_DOMAIN_ID``; stopping is always bounded: SIGINT, then SIGTERM,
+then SIGKILL, each with a deadline. Only the processes this module started are
+signalled, by PID.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+#: Executable name -> module whose ``main`` it runs (console_scripts of setup.py).
+NODE_MODULES = {
+    "plant_sim": "plant_sim.plant_node",
+    "gpi_controller": "gpi_ros.nodes.gpi_controller",
+    "lqr_controller": "gpi_ros.nodes.lqr_controller",
+    "recorder": "gpi_ros.nodes.recorder",
+}
+
+
+def ros_environment(domain_id: int | None = None, extra: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Environment for a node process: loopback discovery, the domain id, unbuffered output."""
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(int(domain_id))
+    env.update(extra or {})
+    return env
+
+
+def node_command(executable: str, ros_args: Sequence[str] = (), args: Sequence[str] = ()) -> list[str]:
+    """Command line running one of the package's nodes with this interpreter."""
+    if executable not in NODE_MODULES:
+        raise ValueError(f"unknown node {executable!r}; known: {', '.join(NODE_MODULES)}")
+    command = [sys.executable, "-m", NODE_MODULES[executable], *args]
+    if ros_args:
+        command += ["--ros-args", *ros_args]
+    return command
+
+
+@dataclass
+class ManagedProcess:
+    """A started process, its log file and how it was started."""
+
+    name: str
+    command: list[str]
+    popen: subprocess.Popen
+    log_path: Path | None
+    started: float = field(default_factory=time.monotonic)
+
+    @property
+    def pid(self) -> int:
+        """OS process id."""
+        return self.popen.pid
+
+    def running(self) -> bool:
+        """True while the process has not exited."""
+        return self.popen.poll() is None
+
+    def log(self) -> str:
+        """What the process wrote so far (stdout and stderr)."""
+        return self.log_path.read_text(errors="replace") if self.log_path and self.log_path.exists() else ""
+
+
+class ProcessGroup:
+    """A set of node processes started together and always stopped together.
+
+    Use as a context manager; :meth:`stop` is bounded (``grace`` seconds per signal).
+    """
+
+    def __init__(self, log_dir: str | Path | None = None, domain_id: int | None = None,
+                 extra_env: Mapping[str, str] | None = None) -> None:
+        self.log_dir = Path(log_dir) if log_dir else None
+        if self.log_dir:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.env = ros_environment(domain_id, extra_env)
+        self.processes: list[ManagedProcess] = []
+
+    def start(self, name: str, command: Sequence[str]) -> ManagedProcess:
+        """Start ``command`` as process ``name`` (its output goes to ``<log_dir>/<name>.log``)."""
+        log_path = self.log_dir / f"{name.strip('/').replace('/', '_')}.log" if self.log_dir else None
+        out = open(log_path, "w") if log_path else subprocess.DEVNULL
+        try:
+            popen = subprocess.Popen(list(command), env=self.env, stdout=out, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
+        finally:
+            if log_path:
+                out.close()
+        proc = ManagedProcess(name, list(command), popen, log_path)
+        self.processes.append(proc)
+        return proc
+
+    def start_node(self, name: str, executable: str, ros_args: Sequence[str] = (),
+                   args: Sequence[str] = ()) -> ManagedProcess:
+        """Start one of the package's nodes (see :data:`NODE_MODULES`)."""
+        return self.start(name, node_command(executable, ros_args, args))
+
+    def wait(self, condition: Callable[[], bool], timeout: float, poll: float = 0.05,
+             what: str = "condition") -> None:
+        """Wait until ``condition()`` is true; raise TimeoutError (with the logs) after ``timeout`` s.
+
+        Also fails early when a process of the group exited with an error.
+        """
+        deadline = time.monotonic() + timeout
+        while not condition():
+            for proc in self.processes:
+                code = proc.popen.poll()
+                if code not in (None, 0):
+                    raise RuntimeError(f"{proc.name} exited with code {code} while waiting for {what}:\n{proc.log()}")
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"timed out after {timeout:g} s waiting for {what}\n{self.logs()}")
+            time.sleep(poll)
+
+    def stop(self, grace: float = 2.0) -> dict[str, int]:
+        """Stop every process (SIGINT, then SIGTERM, then SIGKILL); returns the exit codes."""
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            alive = [p for p in self.processes if p.running()]
+            if not alive:
+                break
+            for proc in alive:
+                try:
+                    os.kill(proc.pid, sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + grace
+            while time.monotonic() < deadline and any(p.running() for p in alive):
+                time.sleep(0.02)
+        return {p.name: p.popen.wait() for p in self.processes}
+
+    def logs(self) -> str:
+        """Every process's log, headed by its name."""
+        return "\n".join(f"--- {p.name} (pid {p.pid}) ---\n{p.log()}" for p in self.processes)
+
+    def __enter__(self) -> "ProcessGroup":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()

@@ -1,0 +1,194 @@
+"""From a scenario to the ROS 2 nodes that run it: namespaces and node parameters.
+
+Layouts
+-------
+``side_by_side``
+    One plant per controller, each pair in its own namespace ``/<controller>``: the
+    paper's comparison (GPI and LQR on identical plants, damaged at the same time).
+``shared``
+    One plant in ``/<namespace>`` driven by any of the controllers, selected live with
+    the ``select_controller`` service (the others keep running on the same states).
+
+The parameters written here are the same values the offline runner uses, so a
+lockstep ROS run reproduces ``gpi-ros sim`` on the same scenario.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from gpi_ros.core.errors import ConfigError
+from gpi_ros.core.scenario import Scenario, weight_matrix
+from gpi_ros.core.gpi import GpiConfig
+
+LAYOUTS = ("side_by_side", "shared")
+CLOCK_MODES = ("realtime", "lockstep")
+_EXECUTABLES = {"gpi": "gpi_controller", "lqr": "lqr_controller", "linear": "lqr_controller"}
+
+
+@dataclass
+class NodeSpec:
+    """One node process of a stack."""
+
+    executable: str
+    namespace: str
+    node_name: str
+    parameters: dict[str, Any]
+    remaps: list[tuple[str, str]] = field(default_factory=list)
+
+    @property
+    def label(self) -> str:
+        """``/namespace/node`` (also the log file name)."""
+        return f"{self.namespace.rstrip('/')}/{self.node_name}"
+
+    def ros_args(self, params_file: Path) -> list[str]:
+        """``--ros-args`` tokens: namespace, node name, remaps and the parameter file."""
+        args = ["-r", f"__ns:={self.namespace}", "-r", f"__node:={self.node_name}"]
+        for src, dst in self.remaps:
+            args += ["-r", f"{src}:={dst}"]
+        return args + ["--params-file", str(params_file)]
+
+
+@dataclass
+class Stack:
+    """The nodes of a run plus what the launcher does around them."""
+
+    scenario: Scenario
+    layout: str
+    clock_mode: str
+    nodes: list[NodeSpec]
+    plants: list[str]            # namespaces with a plant_sim
+    controllers: dict[str, str]  # controller name -> namespace
+
+    def params_document(self) -> dict:
+        """All parameters as one ROS 2 parameter file (``/ns/node: ros__parameters: ...``)."""
+        return {spec.label: {"ros__parameters": spec.parameters} for spec in self.nodes}
+
+    def write_params(self, path: Path) -> Path:
+        """Write :meth:`params_document` as YAML."""
+        path.write_text(yaml.safe_dump(self.params_document(), sort_keys=False, default_flow_style=None))
+        return path
+
+
+def build_stack(scenario: Scenario, layout: str = "side_by_side", clock_mode: str = "lockstep",
+                controllers: list[str] | None = None, namespace: str = "/plant", select: str | None = None,
+                extra_subscribers: int = 0) -> Stack:
+    """Nodes and parameters that run ``scenario`` through ROS 2.
+
+    Parameters
+    ----------
+    scenario
+        Validated scenario.
+    layout
+        ``side_by_side`` or ``shared`` (module docstring).
+    clock_mode
+        ``lockstep`` (deterministic, as fast as possible) or ``realtime``.
+    controllers
+        Subset of the scenario's controllers (default: all).
+    namespace
+        Plant namespace of the ``shared`` layout.
+    select
+        Initially selected controller of the ``shared`` layout (default: the first).
+    extra_subscribers
+        State subscribers besides the controllers that a lockstep plant waits for
+        (e.g. 1 for a recorder), so that no sample is published before they listen.
+    """
+    if layout not in LAYOUTS:
+        raise ConfigError("layout", f"expected one of {', '.join(LAYOUTS)}, got {layout!r}")
+    if clock_mode not in CLOCK_MODES:
+        raise ConfigError("clock_mode", f"expected one of {', '.join(CLOCK_MODES)}, got {clock_mode!r}")
+    names = controllers or scenario.names()
+    specs = [scenario.controller(name) for name in names]
+    nodes: list[NodeSpec] = []
+    plants: list[str] = []
+    where: dict[str, str] = {}
+    if layout == "side_by_side":
+        for spec in specs:
+            ns = "/" + spec.name
+            nodes.append(_plant_node(scenario, ns, spec.name, [spec.name], clock_mode, 1 + extra_subscribers))
+            nodes.append(_controller_node(scenario, spec, ns))
+            plants.append(ns)
+            where[spec.name] = ns
+    else:
+        ns = namespace if namespace.startswith("/") else "/" + namespace
+        chosen = select or names[0]
+        if chosen not in names:
+            raise ConfigError("select", f"{chosen!r} is not among the controllers {', '.join(names)}")
+        nodes.append(_plant_node(scenario, ns, chosen, names, clock_mode, len(names) + extra_subscribers))
+        for spec in specs:
+            nodes.append(_controller_node(scenario, spec, ns))
+            where[spec.name] = ns
+        plants.append(ns)
+    if clock_mode == "lockstep" and len(plants) > 1:
+        for node in nodes:  # one simulation clock per plant
+            if node.executable == "plant_sim":
+                node.remaps.append(("/clock", f"{node.namespace}/clock"))
+    return Stack(scenario, layout, clock_mode, nodes, plants, where)
+
+
+def _flat(M: np.ndarray) -> list[float]:
+    return [float(v) for v in np.asarray(M, float).ravel()]
+
+
+def _plant_parameters(config: dict, prefix: str) -> dict[str, Any]:
+    kind = config["type"]
+    if kind == "mass_spring":
+        params = {f"{prefix}.type": kind, f"{prefix}.masses": [float(v) for v in config["masses"]],
+                  f"{prefix}.springs": [float(v) for v in config["springs"]]}
+        if config.get("actuated") is not None:
+            params[f"{prefix}.actuated"] = [int(v) for v in config["actuated"]]
+        return params
+    A = np.asarray(config["A"], float)
+    B = np.asarray(config["B"], float).reshape(A.shape[0], -1)
+    return {f"{prefix}.type": kind, f"{prefix}.n": int(A.shape[0]), f"{prefix}.a": _flat(A), f"{prefix}.b": _flat(B)}
+
+
+def _plant_node(scenario: Scenario, ns: str, selected: str, known: list[str], clock_mode: str,
+                subscribers: int) -> NodeSpec:
+    params = {
+        "rate_hz": float(scenario.rate_hz),
+        "clock_mode": clock_mode,
+        "duration": float(scenario.duration),
+        "exit_when_done": True,
+        "x0": _flat(scenario.x0),
+        "controller": selected,
+        "controllers": list(known),
+        "cost.q": _flat(scenario.Q),
+        "cost.r": _flat(scenario.R),
+        "min_subscribers": int(subscribers),
+        "min_controllers": len(known),
+        "publish_clock": clock_mode == "lockstep",
+    }
+    params.update(_plant_parameters(scenario.plant_config, "plant"))
+    return NodeSpec("plant_sim", ns, "plant_sim", params)
+
+
+def _controller_node(scenario: Scenario, spec, ns: str) -> NodeSpec:
+    opts = spec.options
+    n, m = scenario.plant.n, scenario.plant.m
+    if spec.type == "gpi":
+        B = np.asarray(opts["B"], float).reshape(n, m) if "B" in opts else scenario.plant.linearization()[1]
+        params: dict[str, Any] = {"name": spec.name, "model.n": n, "model.m": m, "model.b": _flat(B),
+                                  "cost.q": _flat(scenario.Q), "cost.r": _flat(scenario.R)}
+        if "W0" in opts:
+            params["W0"] = [float(v) for v in opts["W0"]]
+        else:
+            params["W0"] = []
+            params["initial_gain"] = _flat(opts["initial_gain"])
+        for key in GpiConfig.__dataclass_fields__:
+            if key in opts and key != "max_gap":
+                value = opts[key]
+                default = getattr(GpiConfig(), key)
+                params[f"learner.{key}"] = float(value) if isinstance(default, float) else value
+        return NodeSpec("gpi_controller", ns, spec.name, params)
+    params = {"name": spec.name, "cost.q": _flat(weight_matrix(opts.get("Q", scenario.Q.tolist()), "Q", n)),
+              "cost.r": _flat(weight_matrix(opts.get("R", scenario.R.tolist()), "R", m))}
+    params.update(_plant_parameters(scenario.plant_config, "model"))
+    if spec.type == "linear":
+        params["K"] = _flat(opts["K"])
+    return NodeSpec(_EXECUTABLES[spec.type], ns, spec.name, params)
