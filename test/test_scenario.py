@@ -1,0 +1,272 @@
+"""Scenario files (gpi_ros.core.scenario): every bad input is a ConfigError naming its field."""
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from gpi_ros.core.errors import ConfigError
+from gpi_ros.core.gpi import GpiLearner
+from gpi_ros.core.scenario import build_controller, load_scenario, parse_scenario
+from plant_sim.models import LinearPlant, MassSpringChain
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+
+MINIMAL = {
+    "duration": 2.0,
+    "rate_hz": 100.0,
+    "plant": {"type": "mass_spring", "masses": [1.0, 1.0], "springs": [1.0, 1.0, 30.0]},
+    "x0": [0.1, 0.0, 0.0, 0.0],
+    "controllers": {"lqr": {"type": "lqr"}},
+}
+
+
+@pytest.fixture
+def paper_dict():
+    with open(CONFIG / "paper.yaml") as fh:
+        return yaml.safe_load(fh)
+
+
+def test_minimal_scenario_parses():
+    scenario = parse_scenario(copy.deepcopy(MINIMAL))
+    assert isinstance(scenario.plant, MassSpringChain)
+    assert scenario.plant.actuated == (2,)                   # default: the last mass
+    np.testing.assert_array_equal(scenario.Q, np.eye(4))     # default cost: Q = I, R = I
+    np.testing.assert_array_equal(scenario.R, np.eye(1))
+    assert scenario.dt == pytest.approx(0.01) and scenario.steps == 200
+    assert scenario.events == () and scenario.names() == ["lqr"]
+    assert scenario.name == "scenario"
+
+
+def test_paper_yaml_parses_to_the_papers_setup():
+    scenario = load_scenario(CONFIG / "paper.yaml")
+    assert (scenario.duration, scenario.rate_hz) == (60.0, 1000.0)
+    np.testing.assert_array_equal(scenario.x0, [0.1, 0.0, 0.0, 0.0])          # eq. (29)
+    np.testing.assert_array_equal(scenario.Q, np.eye(4))                       # eq. (31)
+    np.testing.assert_array_equal(scenario.R, np.eye(1))
+    (event,) = scenario.events
+    assert (event.t, event.set, event.reset_state) == (30.0, {"k3": 0.3}, True)
+    (_, nominal), (t1, damaged) = scenario.phase_plants()
+    assert t1 == 30.0 and nominal.parameters["k3"] == 30.0 and damaged.parameters["k3"] == 0.3
+    assert scenario.names()[:4] == ["gpi", "gpi_paper", "lqr", "damping"]
+    gpi = build_controller(scenario.controller("gpi"), scenario)
+    np.testing.assert_allclose(gpi.gain, [[0, 0, 0, 4]])                       # eq. (36)
+    with pytest.raises(ConfigError) as err:
+        scenario.controller("nope")
+    assert err.value.field == "controllers"
+
+
+def test_cost_forms():
+    data = copy.deepcopy(MINIMAL)
+    data["cost"] = {"Q": 2.0, "R": [[3.0]]}
+    s = parse_scenario(data)
+    np.testing.assert_array_equal(s.Q, 2.0 * np.eye(4))
+    np.testing.assert_array_equal(s.R, [[3.0]])
+    data["cost"] = {"Q": [1, 2, 3, 4]}
+    np.testing.assert_array_equal(parse_scenario(data).Q, np.diag([1, 2, 3, 4]))
+
+
+def test_linear_plant_scenario_and_its_events():
+    data = {
+        "duration": 1.0, "rate_hz": 10.0, "x0": [1.0, 0.0],
+        "plant": {"type": "linear", "A": [[0, 1], [-1, 0]], "B": [[0], [1]]},
+        "events": [{"t": 0.5, "set": {"A[2,1]": -4.0}, "reset_state": True, "x0": [0.0, 1.0]}],
+        "controllers": {"k": {"type": "linear", "K": [[0, 1]]}},
+    }
+    s = parse_scenario(data)
+    assert isinstance(s.plant, LinearPlant)
+    np.testing.assert_array_equal(s.phase_plants()[1][1].A, [[0, 1], [-4, 0]])
+    np.testing.assert_array_equal(s.events[0].x0, [0.0, 1.0])
+
+
+def _set(data, path, value):
+    *parents, last = path
+    for key in parents:
+        data = data[key]
+    if value is _DELETE:
+        del data[last]
+    else:
+        data[last] = value
+
+
+_DELETE = object()
+
+BAD = [
+    # (path in paper.yaml, new value, expected field prefix)
+    (("x0",), _DELETE, "x0"),
+    (("plant",), _DELETE, "plant"),
+    (("duration",), _DELETE, "duration"),
+    (("controllers",), _DELETE, "controllers"),
+    (("plant", "masses"), _DELETE, "plant.masses"),
+    (("events", 0, "t"), _DELETE, "events[0].t"),
+    (("controllers", "damping", "K"), _DELETE, "controllers.damping.K"),
+    (("colour",), "blue", "colour"),
+    (("plant", "colour"), "blue", "plant.colour"),
+    (("cost", "S"), 1.0, "cost.S"),
+    (("controllers", "gpi", "alpha"), 0.1, "controllers.gpi.alpha"),
+    (("controllers", "lqr", "K"), [[0, 0, 0, 1]], "controllers.lqr.K"),
+    (("events", 0, "when"), 30.0, "events[0].when"),
+    (("plant", "masses"), [0.0, 1.0], "plant.masses[0]"),
+    (("plant", "masses"), [1.0, -2.0], "plant.masses[1]"),
+    (("plant", "springs"), [1.0, -1.0, 30.0], "plant.springs[1]"),
+    (("plant", "springs"), [1.0, 1.0], "plant.springs"),
+    (("plant", "actuated"), [3], "plant.actuated"),
+    (("cost", "Q"), [[1, 0.5, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], "cost.Q"),   # not symmetric
+    (("cost", "Q"), [1.0, -1.0, 1.0, 1.0], "cost.Q"),                                      # not PSD
+    (("cost", "Q"), [[1, 2, 0, 0], [2, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], "cost.Q"),   # symmetric, eig -1
+    (("cost", "Q"), -1.0, "cost.Q"),
+    (("cost", "Q"), [[1, 0], [0, 1]], "cost.Q"),
+    (("cost", "R"), 0.0, "cost.R"),
+    (("cost", "R"), -1.0, "cost.R"),
+    (("controllers", "gpi", "T"), 0.0, "controllers.gpi.T"),
+    (("controllers", "gpi", "T"), -6.6, "controllers.gpi.T"),
+    (("controllers", "gpi", "n"), 9, "controllers.gpi.n"),                                 # L = 10
+    (("controllers", "gpi", "delta2"), 1e-12, "controllers.gpi.delta2"),                   # < delta1
+    (("controllers", "gpi", "mode"), "literal", "controllers.gpi.mode"),
+    (("controllers", "gpi", "sweeps"), 0, "controllers.gpi.sweeps"),
+    (("x0",), [0.1, 0.0, 0.0], "x0"),
+    (("x0",), [0.1, 0.0, 0.0, float("nan")], "x0"),
+    (("events", 0, "set"), {"k9": 1.0}, "events[0].set.k9"),
+    (("events", 0, "set"), {"k3": -0.3}, "events[0].set"),
+    (("events", 0, "t"), 0.0, "events[0].t"),
+    (("events", 0, "t"), -1.0, "events[0].t"),
+    (("events", 0, "t"), 60.0, "events[0].t"),
+    (("events", 0, "t"), 75.0, "events[0].t"),
+    (("events", 0, "reset_state"), "yes", "events[0].reset_state"),
+    (("events",), {"t": 30.0}, "events"),
+    (("controllers", "gpi", "initial_gain"), [[0, 0, 0, 4]], "controllers.gpi.W0"),        # both given
+    (("plant", "type"), "beam", "plant.type"),
+    (("controllers", "gpi", "type"), "mpc", "controllers.gpi.type"),
+    (("controllers",), {}, "controllers"),
+    (("duration",), 0.0, "duration"),
+    (("rate_hz",), -1000.0, "rate_hz"),
+]
+
+
+@pytest.mark.parametrize("path,value,field", BAD, ids=[f"{'.'.join(map(str, p))}={v!r:.30}" for p, v, _ in BAD])
+def test_bad_field_raises_config_error_naming_it(paper_dict, path, value, field):
+    _set(paper_dict, path, value)
+    with pytest.raises(ConfigError) as err:
+        parse_scenario(paper_dict)
+    assert err.value.field.startswith(field), err.value.field
+    assert str(err.value).startswith(err.value.field)
+
+
+def test_neither_w0_nor_initial_gain(paper_dict):
+    del paper_dict["controllers"]["gpi"]["W0"]
+    with pytest.raises(ConfigError) as err:
+        parse_scenario(paper_dict)
+    assert err.value.field == "controllers.gpi.W0"
+
+
+def test_events_must_increase(paper_dict):
+    paper_dict["events"].append({"t": 20.0, "set": {"k3": 1.0}})
+    with pytest.raises(ConfigError) as err:
+        parse_scenario(paper_dict)
+    assert err.value.field == "events[1].t"
+
+
+def test_scenario_must_be_a_mapping():
+    with pytest.raises(ConfigError) as err:
+        parse_scenario([1, 2, 3])
+    assert err.value.field == "scenario"
+
+
+def test_load_scenario_file_errors(tmp_path):
+    with pytest.raises(ConfigError) as err:
+        load_scenario(tmp_path / "missing.yaml")
+    assert err.value.field == "scenario"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("plant: [unclosed\n")
+    with pytest.raises(ConfigError) as err:
+        load_scenario(bad)
+    assert err.value.field == "scenario"
+    good = tmp_path / "good.yaml"
+    good.write_text(yaml.safe_dump(MINIMAL))
+    assert load_scenario(good).names() == ["lqr"]
+
+
+def test_initial_gain_gives_a_learner_with_that_gain(paper_dict):
+    del paper_dict["controllers"]["gpi"]["W0"]
+    K0 = [[0.1, 0.2, -0.3, 2.0]]
+    paper_dict["controllers"]["gpi"]["initial_gain"] = K0
+    scenario = parse_scenario(paper_dict)
+    learner = build_controller(scenario.controller("gpi"), scenario)
+    assert isinstance(learner, GpiLearner)
+    # the greedy policy of W0 is u = -K0 x: K = R⁻¹B'P(W0)
+    np.testing.assert_allclose(learner.gain, K0, atol=1e-12)
+    x = np.array([1.0, -1.0, 0.5, 2.0])
+    np.testing.assert_allclose(learner.act(0.0, x), -np.array(K0) @ x, atol=1e-12)
+
+
+def test_initial_gain_without_symmetric_p_is_rejected():
+    # two inputs on x1' and x2' (B = [e2, e4]): B'P B = R K0 B must be symmetric; K0 B = [[0, 1], [0, 0]] is not
+    data = copy.deepcopy(MINIMAL)
+    data["plant"]["actuated"] = [1, 2]
+    data["controllers"] = {"gpi": {"type": "gpi", "initial_gain": [[0, 0, 0, 1], [0, 0, 0, 0]]}}
+    scenario = parse_scenario(data)
+    with pytest.raises(ConfigError) as err:
+        build_controller(scenario.controller("gpi"), scenario)
+    assert err.value.field == "controllers.gpi.initial_gain"
+
+
+DEFERRED = [
+    (("controllers", "damping", "K"), [[0.0, 0.0, 4.0]], "controllers.damping.K"),
+    (("controllers", "gpi", "W0"), [0.0, 4.0], "controllers.gpi.W0"),
+    (("controllers", "lqr", "Q"), [1.0, -1.0, 1.0, 1.0], "controllers.lqr.Q"),
+    (("controllers", "gpi", "B"), [[1.0]], "controllers.gpi.B"),
+]
+
+
+LQR_Q_FIELD_BUG = pytest.mark.xfail(strict=True, reason="build_controller passes an lqr controller's own Q/R to "
+                                     "lqr() unchecked; check_lq_problem raises ConfigError with field 'Q', without the "
+                                     "'controllers.lqr.' prefix")
+
+
+@pytest.mark.parametrize("path,value,field", [
+    pytest.param(*case, marks=LQR_Q_FIELD_BUG, id=case[2]) if case[2] == "controllers.lqr.Q" else pytest.param(*case, id=case[2])
+    for case in DEFERRED
+])
+def test_bad_controller_matrix_is_rejected_when_built(paper_dict, path, value, field):
+    _set(paper_dict, path, value)
+    scenario = parse_scenario(paper_dict)
+    name = field.split(".")[1]
+    with pytest.raises(ConfigError) as err:
+        build_controller(scenario.controller(name), scenario)
+    assert err.value.field == field
+
+
+@pytest.mark.xfail(strict=True, reason="parse_scenario does not validate controller matrices (K, W0, Q/R of lqr, B "
+                                       "of gpi): only build_controller does, so `gpi-ros sim` fails after simulating "
+                                       "the controllers listed before the bad one")
+@pytest.mark.parametrize("path,value,field", DEFERRED, ids=[f for _, _, f in DEFERRED])
+def test_bad_controller_matrix_is_rejected_at_parse_time(paper_dict, path, value, field):
+    _set(paper_dict, path, value)
+    with pytest.raises(ConfigError) as err:
+        parse_scenario(paper_dict)
+    assert err.value.field == field
+
+
+@pytest.mark.xfail(strict=True, reason="an lqr controller on a plant without a stabilizing CARE solution raises "
+                                       "numpy.linalg.LinAlgError from control.lqr instead of a ConfigError")
+def test_lqr_without_stabilizing_solution_is_a_config_error():
+    # x2' = x2 is unstable and not reachable from u: no stabilizing gain exists
+    data = {"duration": 1.0, "rate_hz": 10.0, "x0": [1.0, 1.0],
+            "plant": {"type": "linear", "A": [[1.0, 0.0], [0.0, 1.0]], "B": [[1.0], [0.0]]},
+            "controllers": {"lqr": {"type": "lqr"}}}
+    scenario = parse_scenario(data)
+    with pytest.raises(ConfigError) as err:
+        build_controller(scenario.controller("lqr"), scenario)
+    assert err.value.field.startswith("controllers.lqr")
+
+
+@pytest.mark.xfail(strict=True, reason="validation.positive() accepts booleans: YAML `rate_hz: yes` or `T: true` "
+                                       "silently becomes 1.0 (integer() rejects bools, positive() does not)")
+@pytest.mark.parametrize("path", [("rate_hz",), ("controllers", "gpi", "T")])
+def test_boolean_is_not_a_number(paper_dict, path):
+    _set(paper_dict, path, True)
+    with pytest.raises(ConfigError) as err:
+        parse_scenario(paper_dict)
+    assert err.value.field == ".".join(path)
