@@ -45,3 +45,12 @@ controllers:
   damping:
     type: linear
     K: [[0.0, 0.0, 0.0, 4.0]]
+  # off-policy integral RL (Jiang & Jiang 2012): knows neither A nor B; probes for 4 s
+  # after every (re)start, then runs its learned gain
+  offpolicy:
+    type: offpolicy
+    T: 2.0
+    n: 40
+    delta2: 0.1
+    initial_gain: [[0.0, 0.0, 0.0, 4.0]]
+    probing: {kind: sines, amplitude: 0.05, duration: 4.0, components: 8, f_min: 0.1, f_max: 5.0, seed: 1}

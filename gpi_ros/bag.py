@@ -279,11 +279,25 @@ def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[
 
 
 def _open(path: Path) -> AnyReader:
+    """An opened :class:`AnyReader` (use it as a context manager to close it)."""
     if not path.exists():
         raise BagError(f"{path}: no such bag")
+    reader = AnyReader([path])
     try:
-        reader = AnyReader([path])
         reader.open()
     except Exception as exc:  # rosbags raises several unrelated types for unreadable bags
         raise BagError(f"{path}: cannot open as a rosbag2 bag: {exc}") from exc
-    return reader
+    return _Opened(reader)
+
+
+class _Opened:
+    """Context manager closing an already opened reader."""
+
+    def __init__(self, reader: AnyReader) -> None:
+        self.reader = reader
+
+    def __enter__(self) -> AnyReader:
+        return self.reader
+
+    def __exit__(self, *exc) -> None:
+        self.reader.close()

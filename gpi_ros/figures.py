@@ -157,3 +157,45 @@ def _clip_to_finite(ax, values: np.ndarray) -> None:
     if finite.size and np.max(finite) > 0:
         lim = 1.2 * float(np.max(finite))
         ax.set_ylim(-lim, lim)
+
+
+def plot_latency(latencies: dict[str, np.ndarray], path: Path, period: float | None = None) -> Path | None:
+    """Histogram of the closed-loop latency of each plant (``PlantState.command_latency``).
+
+    The latency of sample ``k`` runs from the publication of state ``k-1`` to the
+    arrival, at the plant, of the command that answered it. Log-spaced bins on a log
+    axis in milliseconds; the legend gives p50 / p99 / max and the samples without a
+    command (NaN); a dotted line marks the control period.
+    """
+    finite = {name: 1e3 * np.asarray(v, float)[np.isfinite(v)] for name, v in latencies.items()}
+    values = [v[v > 0] for v in finite.values() if np.any(v > 0)]
+    if not values:
+        return None
+    lo, hi = min(float(v.min()) for v in values), max(float(v.max()) for v in values)
+    bins = np.geomspace(lo / 1.05, hi * 1.05, 80) if hi > lo else np.array([lo / 1.1, hi * 1.1])
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, (name, v) in enumerate(finite.items()):
+        color = colors[i % len(colors)]
+        missing = int(np.size(latencies[name]) - v.size)
+        if v.size == 0:
+            continue
+        p50, p99 = np.percentile(v, [50, 99])
+        label = f"{name}: p50 {p50:.3f} ms, p99 {p99:.3f} ms, max {v.max():.3f} ms ({v.size} samples"
+        label += f", {missing} without command)" if missing else ")"
+        ax.hist(v[v > 0], bins=bins, histtype="step", linewidth=1.4, color=color, label=label)
+        ax.axvline(p50, color=color, linestyle="--", linewidth=0.9)
+        ax.axvline(p99, color=color, linestyle="-.", linewidth=0.9)
+    if period:
+        ax.axvline(1e3 * period, color="0.3", linestyle=":", linewidth=1.4, label=f"control period {1e3 * period:g} ms")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("closed-loop latency: state published -> command received at the plant [ms]")
+    ax.set_ylabel("samples")
+    ax.set_title("Closed-loop latency (dashed: p50, dash-dot: p99)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

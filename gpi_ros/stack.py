@@ -25,10 +25,13 @@ import yaml
 from gpi_ros.core.errors import ConfigError
 from gpi_ros.core.scenario import Scenario, weight_matrix
 from gpi_ros.core.gpi import GpiConfig
+from gpi_ros.core.offpolicy import OffPolicyConfig
+from gpi_ros.core.probing import ProbingConfig
 
 LAYOUTS = ("side_by_side", "shared")
 CLOCK_MODES = ("realtime", "lockstep")
-_EXECUTABLES = {"gpi": "gpi_controller", "lqr": "lqr_controller", "linear": "lqr_controller"}
+_EXECUTABLES = {"gpi": "gpi_controller", "offpolicy": "gpi_controller", "lqr": "lqr_controller",
+                "linear": "lqr_controller"}
 
 
 @dataclass
@@ -178,13 +181,24 @@ def _controller_node(scenario: Scenario, spec, ns: str) -> NodeSpec:
         if "W0" in opts:
             params["W0"] = [float(v) for v in opts["W0"]]
         else:
-            params["W0"] = []
             params["initial_gain"] = _flat(opts["initial_gain"])
         for key in GpiConfig.__dataclass_fields__:
             if key in opts and key != "max_gap":
                 value = opts[key]
                 default = getattr(GpiConfig(), key)
                 params[f"learner.{key}"] = float(value) if isinstance(default, float) else value
+        return NodeSpec("gpi_controller", ns, spec.name, params)
+    if spec.type == "offpolicy":
+        params = {"name": spec.name, "learner.type": "offpolicy", "model.n": n, "model.m": m,
+                  "cost.q": _flat(scenario.Q), "cost.r": _flat(scenario.R), "initial_gain": _flat(opts["initial_gain"])}
+        defaults = OffPolicyConfig()
+        for key in OffPolicyConfig.__dataclass_fields__:
+            if key in opts and key not in ("max_gap", "probing"):
+                params[f"learner.{key}"] = float(opts[key]) if isinstance(getattr(defaults, key), float) else opts[key]
+        probe_defaults = ProbingConfig()
+        for key, value in (opts.get("probing") or {}).items():
+            params[f"learner.probing.{key}"] = float(value) if isinstance(getattr(probe_defaults, key), float) \
+                else value
         return NodeSpec("gpi_controller", ns, spec.name, params)
     params = {"name": spec.name, "cost.q": _flat(weight_matrix(opts.get("Q", scenario.Q.tolist()), "Q", n)),
               "cost.r": _flat(weight_matrix(opts.get("R", scenario.R.tolist()), "R", m))}

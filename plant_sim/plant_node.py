@@ -22,9 +22,6 @@ from __future__ import annotations
 import math
 import time
 
-import numpy as np
-import rclpy
-from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 

@@ -89,12 +89,18 @@ def test_one_sweep_per_window_follows_kleinman(n, m, seed):
     x0 = rng.normal(size=n)
     L = n * (n + 1) // 2
     windows = 4
+    # Each window on its own data only: the state is re-excited (reset to a fresh random state) every
+    # 4 s and each 3.9 s window starts at a reset, so no window is refused for lack of excitation.
+    resets = [{"t": 4.0 * k, "reset_state": True, "x0": (v / np.linalg.norm(v)).tolist()}
+              for k, v in zip(range(1, windows), rng.normal(size=(windows - 1, n)))]
     scenario = linear_scenario(A, B, x0 / np.linalg.norm(x0), duration=4.0 * windows,
-                               controller={"type": "gpi", "mode": "robust", "T": 4.0, "n": 3 * L,
-                                           "sweeps": 1, "W0": [0.0] * L})
+                               controller={"type": "gpi", "mode": "robust", "T": 3.9, "n": 3 * L,
+                                           "sweeps": 1, "W0": [0.0] * L}, events=resets)
     traj = run_scenario(scenario)["gpi"]
-    assert [e.kind for e in traj.events] == [UPDATE] * windows
-    assert [e.t for e in traj.events] == pytest.approx([4.0 * (k + 1) for k in range(windows)])
+    updates = [e for e in traj.events if e.kind != "rejected" or "reset" not in e.reason]
+    assert [e.kind for e in updates] == [UPDATE] * windows
+    assert [e.t for e in updates] == pytest.approx([4.0 * k + 3.9 for k in range(windows)])
+    traj.events = updates
     gains = kleinman(A, B, np.eye(n), np.eye(m), np.zeros((m, n)), iterations=windows)
     K_prev = np.zeros((m, n))
     for k, event in enumerate(traj.events, 1):
@@ -105,13 +111,11 @@ def test_one_sweep_per_window_follows_kleinman(n, m, seed):
         assert rel(event.gain, gains[k]) <= 1e-3, k
         assert event.sweeps == 1
         K_prev = event.gain
-    # first window exactly (no earlier data in the fit): O(dt²) ~ 1e-7
-    assert rel(traj.events[0].gain, gains[1]) <= 1e-6
+    # every window on its own data: O(dt²) ~ 1e-7 per step of the iteration
+    for k, event in enumerate(traj.events, 1):
+        assert rel(event.gain, gains[k]) <= 1e-5, k
 
 
-@pytest.mark.xfail(strict=True, reason="memory=1 fits n + 1 rows: the ring buffer holds n*memory + 1 rows and the "
-                                       "sweep fit takes all of them, so the last sub-interval of the previous window "
-                                       "(here: of the old plant) enters the fit (gpi.py _Statistics capacity)")
 def test_memory_one_fits_only_the_window_just_finished():
     # Window 1 on A1 from W0 = 0, then the plant changes exactly at the window boundary t = T and the
     # change detector is disabled (delta2 huge). With memory = 1 and sweeps = 1, window 2 evaluates the

@@ -11,7 +11,6 @@ import math
 
 import numpy as np
 import pytest
-from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 

@@ -206,9 +206,8 @@ def test_initial_gain_without_symmetric_p_is_rejected():
     data = copy.deepcopy(MINIMAL)
     data["plant"]["actuated"] = [1, 2]
     data["controllers"] = {"gpi": {"type": "gpi", "initial_gain": [[0, 0, 0, 1], [0, 0, 0, 0]]}}
-    scenario = parse_scenario(data)
     with pytest.raises(ConfigError) as err:
-        build_controller(scenario.controller("gpi"), scenario)
+        parse_scenario(data)  # every controller is built (validated) at parse time
     assert err.value.field == "controllers.gpi.initial_gain"
 
 
@@ -220,27 +219,6 @@ DEFERRED = [
 ]
 
 
-LQR_Q_FIELD_BUG = pytest.mark.xfail(strict=True, reason="build_controller passes an lqr controller's own Q/R to "
-                                     "lqr() unchecked; check_lq_problem raises ConfigError with field 'Q', without the "
-                                     "'controllers.lqr.' prefix")
-
-
-@pytest.mark.parametrize("path,value,field", [
-    pytest.param(*case, marks=LQR_Q_FIELD_BUG, id=case[2]) if case[2] == "controllers.lqr.Q" else pytest.param(*case, id=case[2])
-    for case in DEFERRED
-])
-def test_bad_controller_matrix_is_rejected_when_built(paper_dict, path, value, field):
-    _set(paper_dict, path, value)
-    scenario = parse_scenario(paper_dict)
-    name = field.split(".")[1]
-    with pytest.raises(ConfigError) as err:
-        build_controller(scenario.controller(name), scenario)
-    assert err.value.field == field
-
-
-@pytest.mark.xfail(strict=True, reason="parse_scenario does not validate controller matrices (K, W0, Q/R of lqr, B "
-                                       "of gpi): only build_controller does, so `gpi-ros sim` fails after simulating "
-                                       "the controllers listed before the bad one")
 @pytest.mark.parametrize("path,value,field", DEFERRED, ids=[f for _, _, f in DEFERRED])
 def test_bad_controller_matrix_is_rejected_at_parse_time(paper_dict, path, value, field):
     _set(paper_dict, path, value)
@@ -249,21 +227,16 @@ def test_bad_controller_matrix_is_rejected_at_parse_time(paper_dict, path, value
     assert err.value.field == field
 
 
-@pytest.mark.xfail(strict=True, reason="an lqr controller on a plant without a stabilizing CARE solution raises "
-                                       "numpy.linalg.LinAlgError from control.lqr instead of a ConfigError")
 def test_lqr_without_stabilizing_solution_is_a_config_error():
     # x2' = x2 is unstable and not reachable from u: no stabilizing gain exists
     data = {"duration": 1.0, "rate_hz": 10.0, "x0": [1.0, 1.0],
             "plant": {"type": "linear", "A": [[1.0, 0.0], [0.0, 1.0]], "B": [[1.0], [0.0]]},
             "controllers": {"lqr": {"type": "lqr"}}}
-    scenario = parse_scenario(data)
     with pytest.raises(ConfigError) as err:
-        build_controller(scenario.controller("lqr"), scenario)
+        parse_scenario(data)
     assert err.value.field.startswith("controllers.lqr")
 
 
-@pytest.mark.xfail(strict=True, reason="validation.positive() accepts booleans: YAML `rate_hz: yes` or `T: true` "
-                                       "silently becomes 1.0 (integer() rejects bools, positive() does not)")
 @pytest.mark.parametrize("path", [("rate_hz",), ("controllers", "gpi", "T")])
 def test_boolean_is_not_a_number(paper_dict, path):
     _set(paper_dict, path, True)

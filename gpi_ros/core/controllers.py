@@ -36,6 +36,10 @@ class Controller(Protocol):
         """``K`` when the controller is ``u = -Kx`` until :attr:`next_decision_time`, else None."""
 
     @property
+    def policy_gain(self) -> np.ndarray | None:
+        """Feedback gain of the policy for reports (probing excluded), None if nonlinear."""
+
+    @property
     def next_decision_time(self) -> float:
         """Earliest time at which the policy may change (``inf`` for a fixed law)."""
 
@@ -54,6 +58,10 @@ class LinearFeedback:
 
     @property
     def gain(self) -> np.ndarray:
+        return self._K
+
+    @property
+    def policy_gain(self) -> np.ndarray:
         return self._K
 
     @property

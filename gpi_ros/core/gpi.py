@@ -70,7 +70,8 @@ from .basis import Basis, QuadraticBasis
 from .errors import ConfigError
 from .events import HALT, REJECTED, RESTART, UPDATE, LearnerEvent
 from .validation import as_matrix, as_vector, check_pd, check_psd, choice, integer, positive
-from .windowing import WindowedLearner
+from .detection import ChangeDetector
+from .windowing import RowBuffer, WindowedLearner, cumulative_by_group
 
 MODES = ("paper", "robust")
 
@@ -152,84 +153,27 @@ class GpiConfig:
         )
 
 
-class _Statistics:
-    """Per-sub-interval integrals (module docstring), in a ring buffer of rows.
+def _gpi_rows(S: RowBuffer, E: np.ndarray | None, recent: int | None = None,
+              anchored: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """``(Φ̂, Ψ̂)`` of the ``recent`` last committed rows of ``S`` (all if None), oldest first.
 
-    The open row is at ``ptr``; :meth:`close` commits it. Committed rows stay valid
-    data for evaluating *any* policy until the dynamics change, so the robust
-    learner may fit on the rows of several windows (``memory``).
+    ``E`` is the evaluated policy's weights; ``E=None`` gives the paper's literal
+    rows ``(φ(x_l) - φ(x_{l+1}), J_l)``. With ``anchored`` each row covers
+    ``[t_start, t_{l+1}]`` of its window instead of ``[t_l, t_{l+1}]``: the same
+    equations (an invertible recombination), but the measurement noise of each
+    boundary state no longer enters two consecutive rows with opposite signs, so
+    least squares on them is the generalized least squares for that noise.
     """
-
-    def __init__(self, capacity: int, L: int, m: int) -> None:
-        self.capacity = capacity
-        self.phi_start = np.zeros((capacity, L))
-        self.phi_end = np.zeros((capacity, L))
-        self.q = np.zeros(capacity)
-        self.uRu = np.zeros(capacity)
-        self.Du = np.zeros((capacity, L))
-        self.DD = np.zeros((capacity, L, L))
-        self.window = np.zeros(capacity, dtype=np.int64)  # window number of each row
-        self.ptr = 0      # open row
-        self.count = 0    # committed rows
-        self.last = -1    # most recently committed row
-        self.window_number = 0
-
-    def open(self, phi_start: np.ndarray, new_window: bool) -> None:
-        """Start a row at ``ptr`` (dropping the oldest committed row if the buffer is full)."""
-        l = self.ptr
-        if self.count >= self.capacity:
-            self.count = self.capacity - 1
-        self.window_number += int(new_window)
-        self.window[l] = self.window_number
-        self.phi_start[l] = phi_start
-        self.q[l] = self.uRu[l] = 0.0
-        self.Du[l] = 0.0
-        self.DD[l] = 0.0
-
-    def close(self, phi_end: np.ndarray) -> None:
-        """Commit the open row with the end state's features."""
-        self.phi_end[self.ptr] = phi_end
-        self.last = self.ptr
-        self.count = min(self.count + 1, self.capacity)
-        self.ptr = (self.ptr + 1) % self.capacity
-
-    def clear(self) -> None:
-        """Forget every committed row (the dynamics changed)."""
-        self.count = 0
-
-    def rows(self, E: np.ndarray | None, recent: int | None = None,
-             anchored: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """``(Φ̂, Ψ̂)`` of the ``recent`` last committed rows (all if None), oldest first.
-
-        ``E`` is the evaluated policy's weights; ``E=None`` gives the paper's literal
-        rows ``(φ(x_l) - φ(x_{l+1}), J_l)``. With ``anchored`` each row covers
-        ``[t_start, t_{l+1}]`` of its window instead of ``[t_l, t_{l+1}]``: the same
-        equations (an invertible recombination), but the measurement noise of each
-        boundary state no longer enters two consecutive rows with opposite signs, so
-        least squares on them is the generalized least squares for that noise.
-        """
-        k = self.count if recent is None else min(recent, self.count)
-        idx = (self.ptr - k + np.arange(k)) % self.capacity
-        dphi = self.phi_start[idx] - self.phi_end[idx]
-        if E is None:
-            Phi, Psi = dphi, self.q[idx] + self.uRu[idx]
-        else:
-            DDE = self.DD[idx] @ E
-            Phi, Psi = dphi + self.Du[idx] + 0.5 * DDE, self.q[idx] + 0.25 * (DDE @ E)
-        if anchored and k:
-            Phi, Psi = _cumulative_by_group(Phi, self.window[idx]), _cumulative_by_group(Psi, self.window[idx])
-        return Phi, Psi
-
-
-def _cumulative_by_group(values: np.ndarray, groups: np.ndarray) -> np.ndarray:
-    """Running sums of ``values`` (along axis 0) restarting where ``groups`` changes."""
-    total = np.cumsum(values, axis=0)
-    starts = np.flatnonzero(np.r_[True, groups[1:] != groups[:-1]])
-    offsets = np.zeros_like(total)
-    before = np.where(starts[:, None] > 0, total[starts - 1].reshape(len(starts), -1), 0.0)
-    lengths = np.diff(np.r_[starts, len(groups)])
-    offsets = np.repeat(before, lengths, axis=0).reshape(total.shape)
-    return total - offsets
+    idx = S.indices(recent)
+    dphi = S.phi_start[idx] - S.phi_end[idx]
+    if E is None:
+        Phi, Psi = dphi, S.q[idx] + S.uRu[idx]
+    else:
+        DDE = S.DD[idx] @ E
+        Phi, Psi = dphi + S.Du[idx] + 0.5 * DDE, S.q[idx] + 0.25 * (DDE @ E)
+    if anchored and idx.size:
+        Phi, Psi = cumulative_by_group(Phi, S.window[idx]), cumulative_by_group(Psi, S.window[idx])
+    return Phi, Psi
 
 
 class GpiLearner(WindowedLearner):
@@ -275,20 +219,27 @@ class GpiLearner(WindowedLearner):
         self._D_map = (np.stack([(basis.gradient(e[None, :])[0] @ self.B).ravel() for e in np.eye(n)])
                        if self._linear else None)
         memory = 1 if self.config.mode == "paper" else self.config.memory
-        self._stats = _Statistics(self.config.n * memory + 1, L, m)
+        self._fit_rows = self.config.n * memory  # rows a fit uses: the last `memory` windows
+        # per-sub-interval integrals (module docstring); committed rows stay valid data for
+        # evaluating any policy until the dynamics change, so a fit may use several windows
+        self._stats = RowBuffer(self.config.n * memory + 1, phi_start=(L,), phi_end=(L,), q=(), uRu=(),
+                                Du=(L,), DD=(L, L))
         self._prev_D: np.ndarray | None = None  # D(x_prev), cached between batches
         self.iteration = 0
         self.weights = self.W0.copy()          # policy weights: u = -½R⁻¹D(x)'W
         self._value_of: np.ndarray | None = None  # W is the value of μ_E with these E; None: no estimate
-        self._above = 0                        # consecutive sub-intervals above delta2
-        self._halted = False
-        self.last_residual_normalized = float("nan")
+        self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor)
         self._set_gain()
 
     # ------------------------------------------------------------------ policy
     @property
     def gain(self) -> np.ndarray | None:
         """``K`` with ``u = -Kx`` (linear case, eq. 4), else None."""
+        return self._K
+
+    @property
+    def policy_gain(self) -> np.ndarray | None:
+        """Same as :attr:`gain` (the GPI policy has no probing term)."""
         return self._K
 
     def act(self, t: float, x: np.ndarray) -> np.ndarray:
@@ -303,6 +254,11 @@ class GpiLearner(WindowedLearner):
     def value_matrix(self) -> np.ndarray | None:
         """``P`` with ``V(x) = x'Px`` (quadratic basis), else None."""
         return self.basis.to_matrix(self.weights) if isinstance(self.basis, QuadraticBasis) else None
+
+    @property
+    def last_residual_normalized(self) -> float:
+        """Normalized residual of the last finished sub-interval (NaN before the first test)."""
+        return self._detector.last_ratio
 
     @property
     def has_value_estimate(self) -> bool:
@@ -332,7 +288,7 @@ class GpiLearner(WindowedLearner):
         return np.einsum("kln,knm->klm", G, gx)
 
     def _start_window(self, t: float, x: np.ndarray) -> None:
-        self._stats.open(self.basis.features(x[None, :])[0], new_window=True)
+        self._stats.open(new_window=True, phi_start=self.basis.features(x[None, :])[0])
         self._prev_D = self._input_gradient(x[None, :])[0]
 
     def _accumulate(self, x_prev: np.ndarray, dt: np.ndarray, X: np.ndarray, U: np.ndarray) -> None:
@@ -354,7 +310,7 @@ class GpiLearner(WindowedLearner):
     # --------------------------------------------------------------- decisions
     def _finish_subinterval(self, t: float, x: np.ndarray, last: bool) -> tuple[list[LearnerEvent], bool]:
         phi = self.basis.features(x[None, :])[0]
-        self._stats.close(phi)
+        self._stats.close(phi_end=phi)
         events: list[LearnerEvent] = []
         if self.config.mode == "robust" and self._value_of is not None:
             restart = self._detect(t, self._stats.last)
@@ -363,7 +319,7 @@ class GpiLearner(WindowedLearner):
         if last:
             events.append(self._decide(t))
         else:
-            self._stats.open(phi, new_window=False)
+            self._stats.open(new_window=False, phi_start=phi)
         return events, False
 
     def _detect(self, t: float, row: int) -> LearnerEvent | None:
@@ -373,24 +329,16 @@ class GpiLearner(WindowedLearner):
         DDE = S.DD[row] @ E
         psi = S.q[row] + 0.25 * (DDE @ E)
         phi_row = S.phi_start[row] - S.phi_end[row] + S.Du[row] + 0.5 * DDE
-        eps = psi - phi_row @ self.weights
-        ratio = abs(eps) / (psi + self.config.noise_floor) if psi + self.config.noise_floor > 0 else np.inf
-        if not np.isfinite(eps):
-            ratio = np.inf
-        self.last_residual_normalized = float(ratio)
-        self._above = self._above + 1 if ratio > self.config.delta2 else 0
-        if self._above < self.config.detect_consecutive:
+        eps = float(psi - phi_row @ self.weights)
+        if not self._detector.update(eps, float(psi)):
             return None
-        reason = (f"change detected: |eps_l|/Psi_l = {ratio:.3g} > delta2 = {self.config.delta2:g} "
-                  f"on {self._above} sub-intervals in a row")
-        return self._restart(t, reason, abs(float(eps)), float(ratio), float("nan"))
+        return self._restart(t, self._detector.reason(), abs(eps), self._detector.last_ratio, float("nan"))
 
     def _restart(self, t: float, reason: str, residual: float, normalized: float, cond: float) -> LearnerEvent:
         self._stats.clear()
         self.weights = self.W0.copy()
         self._value_of = None
-        self._above = 0
-        self._halted = False
+        self._detector.reset()
         self._set_gain()
         return self._event(t, RESTART, reason, residual, normalized, cond)
 
@@ -407,7 +355,7 @@ class GpiLearner(WindowedLearner):
 
     def _decide_paper(self, t: float) -> LearnerEvent:
         """Steps 2-5 of the paper's procedure, literally."""
-        Phi, Psi = self._stats.rows(None, recent=self._closed)
+        Phi, Psi = _gpi_rows(self._stats, None, recent=self._closed)
         eps = Psi - Phi @ self.weights
         r = float(np.linalg.norm(eps))
         normalized = r / max(float(np.linalg.norm(Psi)), np.finfo(float).tiny)
@@ -425,12 +373,11 @@ class GpiLearner(WindowedLearner):
 
     def _decide_robust(self, t: float) -> LearnerEvent:
         c = self.config
-        Phi, Psi = self._stats.rows(self.weights, recent=self._closed, anchored=c.anchored)
+        Phi, Psi = _gpi_rows(self._stats, self.weights, recent=self._closed, anchored=c.anchored)
         eps = Psi - Phi @ self.weights
         r = float(np.linalg.norm(eps))
         normalized = r / max(float(np.linalg.norm(Psi)), np.finfo(float).tiny)
         if self._value_of is not None and normalized < c.delta1:
-            self._halted = True
             return self._event(t, HALT, f"converged: ||eps||/||Psi|| = {normalized:.3g} < delta1 = {c.delta1:g}",
                                r, normalized, float("nan"))
         E = self.weights
@@ -438,7 +385,7 @@ class GpiLearner(WindowedLearner):
         problem = ""
         sweeps = 0
         for _ in range(c.sweeps):
-            Phi, Psi = self._stats.rows(E, anchored=c.anchored)
+            Phi, Psi = _gpi_rows(self._stats, E, recent=self._fit_rows, anchored=c.anchored)
             W, cond, problem = self._fit(Phi, Psi)
             if problem:
                 break
@@ -453,7 +400,7 @@ class GpiLearner(WindowedLearner):
                                cond if np.isfinite(cond) else float("nan"))
         self.weights, self._value_of, cond = accepted[0].copy(), accepted[1].copy(), accepted[2]
         self.iteration += 1
-        self._above = 0
+        self._detector.reset()
         self._set_gain()
         note = f"; sweeps stopped: {problem}" if problem else ""
         return self._event(t, UPDATE, f"fitted {sweeps} sweep(s), cond(Phi) = {cond:.3g}{note}", r, normalized,
@@ -481,12 +428,12 @@ class GpiLearner(WindowedLearner):
         if isinstance(self.basis, QuadraticBasis):
             return bool(np.min(np.linalg.eigvalsh(self.basis.to_matrix(W))) > 0.0)
         S = self._stats
-        idx = (S.ptr - 1 - np.arange(S.count)) % S.capacity
+        idx = S.indices(self._fit_rows)
         values = np.concatenate((S.phi_start[idx], S.phi_end[idx])) @ W
         return bool(np.all(values > 0.0))
 
     def _on_interrupt(self, t: float, reason: str, reset_weights: bool) -> LearnerEvent:
-        self._above = 0
+        self._detector.reset()
         if reset_weights:
             return self._restart(t, reason, float("nan"), float("nan"), float("nan"))
         return self._event(t, REJECTED, reason, float("nan"), float("nan"), float("nan"))

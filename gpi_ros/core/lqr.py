@@ -12,6 +12,7 @@ import control
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
+from .errors import ConfigError
 from .validation import as_matrix, check_pd, check_psd
 
 
@@ -55,7 +56,10 @@ def check_lq_problem(A, B, Q, R, prefix: str = "") -> tuple[np.ndarray, np.ndarr
 def lqr(A, B, Q, R) -> LqrSolution:
     """Optimal LQR gain via python-control's ``control.lqr`` (eq. 4-5)."""
     A, B, Q, R = check_lq_problem(A, B, Q, R)
-    K, P, E = control.lqr(A, B, Q, R)
+    try:
+        K, P, E = control.lqr(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ConfigError("A", f"no stabilizing LQR solution for this (A, B, Q, R): {exc}") from None
     return LqrSolution(K=np.asarray(K, float), P=np.asarray(P, float), E=np.asarray(E))
 
 

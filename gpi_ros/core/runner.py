@@ -97,7 +97,7 @@ def simulate(scenario: Scenario, controller: Controller, name: str = "controller
     plant = scenario.plant
     x = scenario.x0.copy()
     events: list[LearnerEvent] = []
-    initial_gain = None if controller.gain is None else controller.gain.copy()
+    initial_gain = None if controller.policy_gain is None else controller.policy_gain.copy()
     k = 0
     while True:
         while pending and pending[0][0] == k:  # plant events at this sample
@@ -134,7 +134,7 @@ def simulate(scenario: Scenario, controller: Controller, name: str = "controller
             events += controller.observe_batch(t[k + 1 : k_end], X[k + 1 : k_end], U[k + 1 : k_end])
         x = Xb[-1].copy()
         k = k_end
-    final_gain = controller.gain
+    final_gain = controller.policy_gain
     final_P = getattr(controller, "value_matrix", None)
     return Trajectory(name=name, t=t, x=X, u=U, step_cost=cost, events=events, initial_gain=initial_gain,
                       final_gain=None if final_gain is None else final_gain.copy(),

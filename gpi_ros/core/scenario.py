@@ -38,10 +38,14 @@ from .controllers import Controller, LinearFeedback
 from .errors import ConfigError
 from .gpi import GpiConfig, GpiLearner, weights_from_gain
 from .lqr import lqr
+from .offpolicy import OffPolicyConfig, OffPolicyLearner
+from .probing import ProbingConfig
 from .validation import as_matrix, as_vector, check_pd, check_psd, positive
 
-CONTROLLER_TYPES = ("gpi", "lqr", "linear")
+CONTROLLER_TYPES = ("gpi", "offpolicy", "lqr", "linear")
 _GPI_FIELDS = {f for f in GpiConfig.__dataclass_fields__}
+_OFFPOLICY_FIELDS = {f for f in OffPolicyConfig.__dataclass_fields__}
+_PROBING_FIELDS = {f for f in ProbingConfig.__dataclass_fields__}
 
 
 @dataclass(frozen=True)
@@ -139,9 +143,12 @@ def parse_scenario(data: Any) -> Scenario:
     x0 = as_vector(data["x0"], "x0", n)
     events = _events(data.get("events") or [], plant, duration)
     controllers = _controllers(data["controllers"], n, m)
-    return Scenario(name=str(data.get("name", "scenario")), duration=duration, rate_hz=rate_hz, plant=plant,
-                    Q=Q, R=R, x0=x0, events=events, controllers=controllers, plant_config=plant_config,
-                    source=dict(data))
+    scenario = Scenario(name=str(data.get("name", "scenario")), duration=duration, rate_hz=rate_hz, plant=plant,
+                        Q=Q, R=R, x0=x0, events=events, controllers=controllers, plant_config=plant_config,
+                        source=dict(data))
+    for spec in controllers:  # every matrix checked now, before any simulation
+        build_controller(spec, scenario)
+    return scenario
 
 
 def build_plant(config: Mapping[str, Any]) -> Plant:
@@ -178,7 +185,15 @@ def build_controller(spec: ControllerSpec, scenario: Scenario) -> Controller:
             raise ConfigError(f"{where}.type", "lqr needs a linear plant model")
         Q = weight_matrix(opts["Q"], f"{where}.Q", scenario.plant.n) if "Q" in opts else scenario.Q
         R = weight_matrix(opts["R"], f"{where}.R", scenario.plant.m) if "R" in opts else scenario.R
-        return LinearFeedback(lqr(nominal[0], nominal[1], Q, R).K)
+        try:
+            return LinearFeedback(lqr(nominal[0], nominal[1], Q, R).K)
+        except ConfigError as exc:
+            raise exc.under(where) from None
+    if spec.type == "offpolicy":  # knows neither A nor B
+        try:
+            return make_offpolicy_learner(opts, scenario.plant.n, scenario.plant.m, scenario.Q, scenario.R)
+        except ConfigError as exc:
+            raise exc.under(where) from None
     # gpi: the learner knows B (the paper's assumption) but never A
     B = as_matrix(opts["B"], f"{where}.B", (scenario.plant.n, scenario.plant.m)) if "B" in opts else nominal[1]
     try:
@@ -202,6 +217,21 @@ def make_gpi_learner(options: Mapping[str, Any], B: np.ndarray, Q: np.ndarray, R
     else:
         raise ConfigError("W0", "give W0 (weights) or initial_gain (K0)")
     return GpiLearner(basis, B, Q, R, W0, config)
+
+
+def make_offpolicy_learner(options: Mapping[str, Any], n: int, m: int, Q: np.ndarray,
+                           R: np.ndarray) -> OffPolicyLearner:
+    """An off-policy learner from option values: :class:`OffPolicyConfig` fields, ``probing``
+    (a mapping of :class:`ProbingConfig` fields) and ``initial_gain`` (``K0``, shape ``(m, n)``)."""
+    probing = dict(options.get("probing") or {})
+    unknown = sorted(set(probing) - _PROBING_FIELDS)
+    if unknown:
+        raise ConfigError(f"probing.{unknown[0]}", f"unknown field; allowed: {', '.join(sorted(_PROBING_FIELDS))}")
+    config = OffPolicyConfig(**{k: v for k, v in options.items() if k in _OFFPOLICY_FIELDS and k != "probing"},
+                             probing=ProbingConfig(**probing))
+    if options.get("initial_gain") is None:
+        raise ConfigError("initial_gain", "required: a stabilizing K0 (m x n), e.g. [[0, 0, 0, 4]]")
+    return OffPolicyLearner(n, m, Q, R, as_matrix(options["initial_gain"], "initial_gain", (m, n)), config)
 
 
 # ----------------------------------------------------------------- helpers
@@ -268,6 +298,12 @@ def _controllers(items: Any, n: int, m: int) -> tuple[ControllerSpec, ...]:
                 raise ConfigError(f"{where}.W0", "give exactly one of W0 (weights) or initial_gain (K0)")
             try:  # validate now so a bad file fails before any simulation
                 GpiConfig(**{k: v for k, v in opts.items() if k in _GPI_FIELDS}).validated(n * (n + 1) // 2)
+            except ConfigError as exc:
+                raise exc.under(where) from None
+        elif kind == "offpolicy":
+            _keys(opts, where, required={"type", "initial_gain"}, optional=_OFFPOLICY_FIELDS)
+            try:
+                make_offpolicy_learner(opts, n, m, np.eye(n), np.eye(m))
             except ConfigError as exc:
                 raise exc.under(where) from None
         else:

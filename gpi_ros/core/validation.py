@@ -87,6 +87,8 @@ def check_pd(M: np.ndarray, name: str) -> None:
 
 def positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
     """Return ``value`` as a finite float that is > 0 (or >= 0 with ``allow_zero``)."""
+    if isinstance(value, (bool, np.bool_)):
+        raise ConfigError(name, f"expected a number, got {value!r}")
     try:
         x = float(value)
     except (TypeError, ValueError) as exc:

@@ -19,7 +19,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from .events import REJECTED, LearnerEvent
+from .events import LearnerEvent
 
 #: Samples this close to a boundary (s) count as on it (guards float rounding of k * dt).
 TIME_TOLERANCE = 1e-7
@@ -172,8 +172,64 @@ class WindowedLearner(ABC):
         return events
 
 
-def rejected_event(t: float, iteration: int, reason: str, weights: np.ndarray, gain: np.ndarray | None) -> LearnerEvent:
-    """A ``rejected`` event with no fit information."""
-    return LearnerEvent(t=t, iteration=iteration, kind=REJECTED, reason=reason, residual=float("nan"),
-                        residual_normalized=float("nan"), cond_phi=float("nan"), weights=weights.copy(),
-                        gain=None if gain is None else gain.copy())
+class RowBuffer:
+    """Ring buffer of per-sub-interval rows of named arrays (one row per sub-interval).
+
+    The open row is at ``ptr``; :meth:`close` commits it. Each row remembers the number
+    of the window it belongs to (for :func:`cumulative_by_group`).
+
+    Parameters
+    ----------
+    capacity
+        Rows kept (the oldest committed row is dropped when a row opens in a full buffer).
+    **shapes
+        Field name -> shape of one row's value, e.g. ``phi_start=(L,)``, ``q=()``.
+    """
+
+    def __init__(self, capacity: int, **shapes: tuple[int, ...]) -> None:
+        self.capacity = int(capacity)
+        self.fields = tuple(shapes)
+        for name, shape in shapes.items():
+            setattr(self, name, np.zeros((self.capacity, *shape)))
+        self.window = np.zeros(self.capacity, dtype=np.int64)
+        self.ptr = 0           # open row
+        self.count = 0         # committed rows
+        self.last = -1         # most recently committed row
+        self.window_number = 0
+
+    def open(self, new_window: bool, **values: np.ndarray) -> None:
+        """Zero the row at ``ptr`` and set the given fields."""
+        if self.count >= self.capacity:
+            self.count = self.capacity - 1
+        self.window_number += int(new_window)
+        self.window[self.ptr] = self.window_number
+        for name in self.fields:
+            getattr(self, name)[self.ptr] = 0.0
+        for name, value in values.items():
+            getattr(self, name)[self.ptr] = value
+
+    def close(self, **values: np.ndarray) -> None:
+        """Set the given fields of the open row and commit it."""
+        for name, value in values.items():
+            getattr(self, name)[self.ptr] = value
+        self.last = self.ptr
+        self.count = min(self.count + 1, self.capacity)
+        self.ptr = (self.ptr + 1) % self.capacity
+
+    def clear(self) -> None:
+        """Forget every committed row (the dynamics changed)."""
+        self.count = 0
+
+    def indices(self, recent: int | None = None) -> np.ndarray:
+        """Indices of the ``recent`` last committed rows (all if None), oldest first."""
+        k = self.count if recent is None else min(recent, self.count)
+        return (self.ptr - k + np.arange(k)) % self.capacity
+
+
+def cumulative_by_group(values: np.ndarray, groups: np.ndarray) -> np.ndarray:
+    """Running sums of ``values`` along axis 0, restarting where ``groups`` changes."""
+    total = np.cumsum(values, axis=0)
+    starts = np.flatnonzero(np.r_[True, groups[1:] != groups[:-1]])
+    base = np.zeros((starts.size, *values.shape[1:]))
+    base[1:] = total[starts[1:] - 1]
+    return total - np.repeat(base, np.diff(np.r_[starts, groups.size]), axis=0)

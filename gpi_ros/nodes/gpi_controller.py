@@ -1,4 +1,8 @@
-"""``gpi_controller``: the learning controller node (wraps :class:`gpi_ros.core.gpi.GpiLearner`).
+"""``gpi_controller``: the learning controller node.
+
+Wraps the core learner chosen by ``learner.type``: ``gpi`` (:class:`gpi_ros.core.gpi.GpiLearner`,
+needs ``B``) or ``offpolicy`` (:class:`gpi_ros.core.offpolicy.OffPolicyLearner`, needs
+neither ``A`` nor ``B``; it adds its probing signal to the command).
 
 Subscribes ``state`` (PlantState); publishes ``command`` (ForceCommand, one per state
 sample, ``source`` = parameter ``name``) and ``gpi_status`` (GpiStatus, at every
@@ -17,11 +21,14 @@ import math
 
 import numpy as np
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from gpi_ros.core.errors import ConfigError
 from gpi_ros.core.events import LearnerEvent
 from gpi_ros.core.gpi import GpiConfig
-from gpi_ros.core.scenario import make_gpi_learner
+from gpi_ros.core.offpolicy import OffPolicyConfig
+from gpi_ros.core.probing import ProbingConfig
+from gpi_ros.core.scenario import make_gpi_learner, make_offpolicy_learner
 from gpi_ros.nodes.common import (STATUS_QOS, STREAM_QOS, accepted, declare, declare_cost, flat_matrix,
                                   from_time, rejected, spin)
 from gpi_ros_interfaces.msg import ForceCommand, GpiStatus, PlantState
@@ -43,6 +50,22 @@ LEARNER_PARAMS = {
     "memory": (_DEFAULTS.memory, "robust: windows of rows used by each fit"),
     "anchored": (_DEFAULTS.anchored, "robust: fit on rows anchored at the window start"),
 }
+_OFF = OffPolicyConfig()
+OFFPOLICY_PARAMS = {
+    "T": (_OFF.T, "window length T (s)"),
+    "n": (_OFF.n, "sub-intervals per window, >= L + m*n_x"),
+    "iterations": (_OFF.iterations, "policy iterations per window"),
+    "tol": (_OFF.tol, "relative gain change that ends the iterations"),
+    "cond_max": (_OFF.cond_max, "largest accepted condition number (rank condition)"),
+    "delta2": (_OFF.delta2, "change detection threshold (normalized per sub-interval)"),
+    "detect_consecutive": (_OFF.detect_consecutive, "sub-intervals above delta2 that mean a change"),
+    "noise_floor": (_OFF.noise_floor, "absolute cost added to the detection normalizer"),
+    "memory": (_OFF.memory, "windows of rows used by each fit"),
+    "excitation_min": (_OFF.excitation_min, "smallest off-policy input energy ratio of a fitted window"),
+}
+_PROBE = ProbingConfig()
+PROBING_PARAMS = {name: (getattr(_PROBE, name), f"probing: {name}") for name in ProbingConfig.__dataclass_fields__}
+LEARNER_TYPES = ("gpi", "offpolicy")
 
 
 class GpiControllerNode(Node):
@@ -57,18 +80,32 @@ class GpiControllerNode(Node):
                     "knowledge GPI needs)", read_only=True)
         self.B = flat_matrix(b, "model.b", n, m)
         self.Q, self.R = declare_cost(self, n, m)
-        W0 = declare(self, "W0", [0.0] * 9 + [4.0] if n == 4 else [0.0] * (n * (n + 1) // 2),
-                     "initial weights (eq. 35); their policy must be stabilizing")
-        gain0 = declare(self, "initial_gain", [0.0], "initial gain K0 (m*n row-major); used when W0 is empty")
-        self.options = {"W0": W0 or None, "initial_gain": None if W0 else flat_matrix(gain0, "initial_gain", m, n)}
-        for key, (default, text) in LEARNER_PARAMS.items():
+        self.n, self.m = n, m
+        self.learner_type = declare(self, "learner.type", "gpi", "gpi (needs B) or offpolicy (needs neither A nor B)",
+                                    read_only=True)
+        if self.learner_type not in LEARNER_TYPES:
+            raise ConfigError("learner.type", f"expected one of {LEARNER_TYPES}, got {self.learner_type!r}")
+        W0 = declare(self, "W0", Parameter.Type.DOUBLE_ARRAY,
+                     "gpi: initial weights W0 (eq. 35), L values; default: from initial_gain")
+        gain0 = declare(self, "initial_gain", [0.0] * (n - 1) + [4.0] if m == 1 else [0.0] * (m * n),
+                        "stabilizing initial gain K0 (m*n row-major); default: the damping law u = -4 x_n "
+                        "(eq. 36); gpi uses W0 instead when given")
+        self.options: dict = {"W0": W0 or None, "initial_gain": flat_matrix(gain0, "initial_gain", m, n)}
+        if self.learner_type == "gpi":
+            if W0:
+                self.options["initial_gain"] = None
+            self._learner_params = LEARNER_PARAMS
+        else:
+            self._learner_params = OFFPOLICY_PARAMS
+            self.options["probing"] = {key: declare(self, f"learner.probing.{key}", default, text)
+                                       for key, (default, text) in PROBING_PARAMS.items()}
+        for key, (default, text) in self._learner_params.items():
             self.options[key] = declare(self, f"learner.{key}", default, text)
         self.status_period = declare(self, "status_period", 1.0, "simulation seconds between periodic gpi_status")
         self.honor_reset = declare(self, "honor_state_reset", True,
                                    "drop the learning window when the plant reports a state reset (a jump is "
                                    "not dynamics)")
-        self.learner = make_gpi_learner(self.options, self.B, self.Q, self.R)
-        self.n, self.m = n, m
+        self.learner = self._make_learner(self.options)
 
         self.command_pub = self.create_publisher(ForceCommand, "command", STREAM_QOS)
         self.status_pub = self.create_publisher(GpiStatus, "gpi_status", STATUS_QOS)
@@ -80,8 +117,13 @@ class GpiControllerNode(Node):
         self._next_status = 0.0
         self._paused = False
         self.bad_messages = 0
-        self.get_logger().info(f"gpi_controller {self.name!r}: mode={self.learner.config.mode} "
+        self.get_logger().info(f"gpi_controller {self.name!r}: {self.learner_type} learner, "
                                f"T={self.learner.config.T:g} n={self.learner.config.n}")
+
+    def _make_learner(self, options: dict):
+        if self.learner_type == "gpi":
+            return make_gpi_learner(options, self.B, self.Q, self.R)
+        return make_offpolicy_learner(options, self.n, self.m, self.Q, self.R)
 
     # -------------------------------------------------------------- control
     def _on_state(self, msg: PlantState) -> None:
@@ -101,7 +143,7 @@ class GpiControllerNode(Node):
         events: list[LearnerEvent] = []
         if self.honor_reset and msg.flags & FLAG_STATE_RESET:
             events += self.learner.notify_state_reset(t)
-        if self.learner.config.mode == "paper" and msg.seq > 0 and msg.controller != self.name:
+        if getattr(self.learner.config, "mode", "") == "paper" and msg.seq > 0 and msg.controller != self.name:
             if not self._paused:  # on-policy rows only: pause while another force is applied
                 self._paused = True
                 events.append(self.learner.interrupt(t, f"paused: force applied by {msg.controller or 'nobody'}"))
@@ -132,7 +174,7 @@ class GpiControllerNode(Node):
                                       else float(event.residual_normalized))
         status.cond_phi = math.nan if event is None else float(event.cond_phi)
         status.weights = self.learner.weights.tolist()
-        gain = self.learner.gain
+        gain = self.learner.policy_gain
         if gain is not None:
             status.gain = gain.ravel().tolist()
             status.gain_rows, status.gain_cols = gain.shape
@@ -142,22 +184,31 @@ class GpiControllerNode(Node):
     def _on_set_parameters(self, params):
         """Validate learner parameters together; a valid change restarts the learner from W0."""
         options = dict(self.options)
+        options["probing"] = dict(options.get("probing") or {})
+        changed = False
         for p in params:
-            if p.name.startswith("learner."):
+            if p.name.startswith("learner.probing."):
+                options["probing"][p.name.split(".", 2)[2]] = p.value
+                changed = True
+            elif p.name.startswith("learner."):
                 key = p.name.split(".", 1)[1]
-                if key in LEARNER_PARAMS:
+                if key in self._learner_params:
                     options[key] = p.value
+                    changed = True
             elif p.name == "W0":
-                options["W0"] = list(p.value)
-            elif p.name in ("status_period",):
+                options["W0"] = list(p.value) or None
+                changed = True
+            elif p.name == "status_period":
                 if not (isinstance(p.value, float) and p.value > 0):
                     return rejected(f"status_period: expected a positive number of seconds, got {p.value!r}")
+        if not options["probing"]:
+            del options["probing"]
         try:
-            learner = make_gpi_learner(options, self.B, self.Q, self.R)
+            learner = self._make_learner(options)
         except (ConfigError, TypeError) as exc:
-            return rejected(f"learner.{exc}" if isinstance(exc, ConfigError) and exc.field in LEARNER_PARAMS
-                            else str(exc))
-        if options != self.options:
+            return rejected(f"learner.{exc}" if isinstance(exc, ConfigError) and exc.field.split(".")[0] in
+                            self._learner_params else str(exc))
+        if changed:
             self.options, self.learner = options, learner
             self._paused = False
             self.get_logger().info("learner parameters changed: learner restarted from W0")

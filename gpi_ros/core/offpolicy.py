@@ -1,0 +1,286 @@
+"""Off-policy integral RL that needs neither A nor B (Jiang & Jiang, Automatica 2012).
+
+Data come from any behaviour input ``u`` (here: the learner's current gain plus a
+probing signal). For a policy ``u = -K_k x`` with value ``x'P_k x`` and the
+improved gain ``K_{k+1} = R⁻¹B'P_k``, along ``x' = Ax + Bu``:
+
+.. math::
+    x'P_kx\\big|_{t_l}^{t_{l+1}} = -\\int x'(Q + K_k'RK_k)x\\,dτ
+        + 2\\int (u + K_k x)'R K_{k+1} x\\,dτ ,
+
+because ``B'P_k = R K_{k+1}``: ``B`` appears only through the unknown ``K_{k+1}``.
+With ``x'P_kx = W'φ(x)`` (quadratic basis), ``I_xx = ∫ x x'`` and ``I_ux = ∫ u x'``
+per sub-interval, each sub-interval gives one linear equation in ``z = [W, vec K_{k+1}]``:
+
+.. math::
+    W'(φ(x_l) - φ(x_{l+1})) + 2\\,⟨K_{k+1}, R(I_{ux} + K_k I_{xx})⟩ = ⟨Q + K_k'RK_k, I_{xx}⟩ .
+
+The same window's statistics serve every iteration ``k``: at each window end the
+learner iterates Kleinman's policy iteration on them until ``K`` stops moving.
+The stacked equations have a unique solution iff they have full column rank
+``L + mn`` (the rank condition); the learner refuses windows whose
+``cond`` exceeds ``cond_max``. Change detection and the safe restart are the GPI
+learner's (:mod:`gpi_ros.core.detection`): after a restart the learner returns to
+``K0`` and probes again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .basis import QuadraticBasis
+from .detection import ChangeDetector
+from .errors import ConfigError
+from .events import REJECTED, RESTART, UPDATE, LearnerEvent
+from .probing import ProbingConfig, ProbingSignal
+from .validation import as_matrix, check_pd, check_psd, integer, positive
+from .windowing import RowBuffer, WindowedLearner, cumulative_by_group
+
+
+@dataclass(frozen=True)
+class OffPolicyConfig:
+    """Settings of the off-policy learner.
+
+    Attributes
+    ----------
+    T, n
+        Window length (s) and sub-intervals per window; ``n >= L + m n_x``.
+    iterations, tol
+        Policy iterations per window, and the relative gain change that ends them.
+    cond_max
+        Largest accepted condition number of the stacked equations (rank condition).
+    delta2, detect_consecutive, noise_floor
+        Change detection, as for the GPI learner (normalized per sub-interval).
+    memory
+        Windows of rows used by each fit.
+    excitation_min
+        Smallest ``∫|u + Kx|² / ∫|Kx|²`` of a window that is fitted (see ``_excited``).
+    probing
+        :class:`~gpi_ros.core.probing.ProbingConfig`.
+    max_gap
+        Longest step (s) treated as data (default ``T/n``).
+    """
+
+    T: float = 2.0
+    n: int = 40
+    iterations: int = 30
+    tol: float = 1e-10
+    cond_max: float = 1e10
+    delta2: float = 0.1
+    detect_consecutive: int = 2
+    noise_floor: float = 0.0
+    memory: int = 1
+    excitation_min: float = 1e-3
+    probing: ProbingConfig = field(default_factory=ProbingConfig)
+    max_gap: float | None = None
+
+    def validated(self, unknowns: int) -> "OffPolicyConfig":
+        """Checked copy; raises :class:`ConfigError` naming the field."""
+        T = positive(self.T, "T")
+        n = integer(self.n, "n", minimum=1)
+        if n < unknowns:
+            raise ConfigError("n", f"expected at least L + m*n_x = {unknowns} sub-intervals, got {n}")
+        probing = self.probing if isinstance(self.probing, ProbingConfig) else ProbingConfig(**dict(self.probing))
+        return replace(self, T=T, n=n, iterations=integer(self.iterations, "iterations", minimum=1),
+                       tol=positive(self.tol, "tol", allow_zero=True), cond_max=positive(self.cond_max, "cond_max"),
+                       delta2=positive(self.delta2, "delta2"),
+                       detect_consecutive=integer(self.detect_consecutive, "detect_consecutive", minimum=1),
+                       noise_floor=positive(self.noise_floor, "noise_floor", allow_zero=True),
+                       memory=integer(self.memory, "memory", minimum=1), probing=probing.validated(),
+                       excitation_min=positive(self.excitation_min, "excitation_min", allow_zero=True),
+                       max_gap=T / n if self.max_gap is None else positive(self.max_gap, "max_gap"))
+
+
+class OffPolicyLearner(WindowedLearner):
+    """Learns the optimal gain from ``(t, x, u_applied)`` samples without ``A`` or ``B``.
+
+    Parameters
+    ----------
+    n_states, n_inputs
+        Dimensions of ``x`` and ``u``.
+    Q, R
+        Cost weights (eq. 2).
+    K0
+        Stabilizing initial gain, shape ``(m, n)`` (e.g. the damping law).
+    config
+        :class:`OffPolicyConfig`.
+    """
+
+    def __init__(self, n_states: int, n_inputs: int, Q: np.ndarray, R: np.ndarray, K0: np.ndarray,
+                 config: OffPolicyConfig | None = None) -> None:
+        n, m = int(n_states), int(n_inputs)
+        self.basis = QuadraticBasis(n)
+        self.Q = as_matrix(Q, "Q", (n, n))
+        check_psd(self.Q, "Q")
+        self.R = as_matrix(R, "R", (m, m))
+        check_pd(self.R, "R")
+        self.K0 = as_matrix(K0, "initial_gain", (m, n))
+        self.config = (config or OffPolicyConfig()).validated(self.basis.L + m * n)
+        super().__init__(n, m, self.config.T, self.config.n, self.config.max_gap)
+        self.L, self.m = self.basis.L, m
+        self._rows = RowBuffer(self.config.n * self.config.memory + 1, phi_start=(self.L,), phi_end=(self.L,),
+                               Ixx=(n, n), Iux=(m, n), Iuu=(m, m))
+        self.probing = ProbingSignal(self.config.probing, m)
+        self.iteration = 0
+        self._K = self.K0.copy()
+        self.weights = np.zeros(self.L)
+        self._fit: tuple[np.ndarray, np.ndarray] | None = None  # (K evaluated, z) of the last accepted fit
+        self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor)
+        self._t_last = -np.inf
+
+    # ------------------------------------------------------------------ policy
+    @property
+    def gain(self) -> np.ndarray | None:
+        """Current gain while not probing (then ``u = -Kx`` exactly), else None."""
+        return None if self.probing.active(self._t_last) else self._K
+
+    @property
+    def policy_gain(self) -> np.ndarray:
+        """Current gain ``K`` (the probing signal comes on top of ``-Kx``)."""
+        return self._K
+
+    @property
+    def value_matrix(self) -> np.ndarray:
+        """``P`` of the last accepted fit (zeros before)."""
+        return self.basis.to_matrix(self.weights)
+
+    @property
+    def last_residual_normalized(self) -> float:
+        """Normalized residual of the last finished sub-interval."""
+        return self._detector.last_ratio
+
+    def act(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Behaviour input ``u = -Kx + e(t)``."""
+        return -self._K @ np.asarray(x, float) + self.probing(t)
+
+    def notify_state_reset(self, t: float) -> list[LearnerEvent]:
+        """A state jump is not a trajectory: drop the open window."""
+        return [self.interrupt(t, "plant state reset: window dropped")]
+
+    # ------------------------------------------------------------ integrals
+    def observe_batch(self, t: np.ndarray, X: np.ndarray, U: np.ndarray) -> list[LearnerEvent]:
+        t = np.asarray(t, float).reshape(-1)
+        if t.size:
+            self._t_last = float(t[-1])
+        return super().observe_batch(t, X, U)
+
+    def _start_window(self, t: float, x: np.ndarray) -> None:
+        self._rows.open(new_window=True, phi_start=self.basis.features(x[None, :])[0])
+
+    def _accumulate(self, x_prev: np.ndarray, dt: np.ndarray, X: np.ndarray, U: np.ndarray) -> None:
+        """Trapezoidal rule on ``x x'``, exact hold of ``u`` over each step."""
+        S = self._rows
+        Xall = np.concatenate((x_prev[None], X))
+        w = np.zeros(dt.shape[0] + 1)
+        w[:-1] += 0.5 * dt
+        w[1:] += 0.5 * dt
+        S.Ixx[S.ptr] += (Xall * w[:, None]).T @ Xall
+        S.Iux[S.ptr] += (U * (0.5 * dt)[:, None]).T @ (Xall[:-1] + Xall[1:])
+        S.Iuu[S.ptr] += (U * dt[:, None]).T @ U
+
+    def _equations(self, K: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Stacked equations ``A z = b`` of the rows ``idx`` for the evaluated gain ``K`` (anchored)."""
+        S = self._rows
+        dphi = S.phi_start[idx] - S.phi_end[idx]
+        Ixx, Iux = S.Ixx[idx], S.Iux[idx]
+        coupling = 2.0 * np.einsum("ij,kjn->kin", self.R, Iux + K @ Ixx).reshape(idx.size, -1)
+        A = np.concatenate((dphi, coupling), axis=1)
+        b = np.einsum("ij,kij->k", self.Q + K.T @ self.R @ K, Ixx)
+        groups = S.window[idx]
+        return cumulative_by_group(A, groups), cumulative_by_group(b, groups)
+
+    # ------------------------------------------------------------- decisions
+    def _finish_subinterval(self, t: float, x: np.ndarray, last: bool) -> tuple[list[LearnerEvent], bool]:
+        phi = self.basis.features(x[None, :])[0]
+        self._rows.close(phi_end=phi)
+        if self._fit is not None:
+            K_eval, z = self._fit
+            row = np.array([self._rows.last])
+            S = self._rows
+            A_row = np.concatenate((S.phi_start[row] - S.phi_end[row],
+                                    2.0 * (self.R @ (S.Iux[row[0]] + K_eval @ S.Ixx[row[0]])).reshape(1, -1)), axis=1)
+            psi = float(np.sum((self.Q + K_eval.T @ self.R @ K_eval) * S.Ixx[row[0]]))
+            eps = float(psi - A_row[0] @ z)
+            if self._detector.update(eps, psi):
+                return [self._restart(t, self._detector.reason(), abs(eps), self._detector.last_ratio)], True
+        if last:
+            event = self._decide(t)
+            return ([] if event is None else [event]), False
+        self._rows.open(new_window=False, phi_start=phi)
+        return [], False
+
+    def _restart(self, t: float, reason: str, residual: float, normalized: float) -> LearnerEvent:
+        self._rows.clear()
+        self._K = self.K0.copy()
+        self._fit = None
+        self._detector.reset()
+        self.probing.restart(t)
+        return self._event(t, RESTART, reason, residual, normalized, float("nan"))
+
+    def _event(self, t: float, kind: str, reason: str, residual: float, normalized: float, cond: float,
+               sweeps: int = 0) -> LearnerEvent:
+        return LearnerEvent(t=t, iteration=self.iteration, kind=kind, reason=reason, residual=residual,
+                            residual_normalized=normalized, cond_phi=cond, weights=self.weights.copy(),
+                            gain=self._K.copy(), sweeps=sweeps)
+
+    def _excited(self) -> bool:
+        """Did the window's input differ from ``-Kx``? (``∫|u + Kx|² > excitation_min ∫|Kx|²``.)
+
+        Under ``u = -Kx``, ``I_ux = -K I_xx`` (up to the zero-order hold's intra-step
+        mismatch, relative size ``(ω dt)²``) and the equations cannot separate ``K_{k+1}``
+        from ``W``: such windows serve change detection only and are not fitted.
+        """
+        S, K = self._rows, self._K
+        idx = S.indices(self._closed)
+        Ixx, Iux, Iuu = S.Ixx[idx].sum(0), S.Iux[idx].sum(0), S.Iuu[idx].sum(0)
+        off = np.trace(Iuu) + 2.0 * np.trace(K @ Iux.T) + np.trace(K @ Ixx @ K.T)
+        return bool(off > self.config.excitation_min * max(np.trace(K @ Ixx @ K.T), np.finfo(float).tiny))
+
+    def _decide(self, t: float) -> LearnerEvent | None:
+        """Kleinman's iteration on the stored rows (all windows in memory)."""
+        if not self._excited():
+            return None
+        idx = self._rows.indices(self.config.n * self.config.memory)
+        K = self._K
+        accepted = None
+        problem = ""
+        iterations = 0
+        for _ in range(self.config.iterations):
+            A, b = self._equations(K, idx)
+            if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
+                problem = "non-finite data"
+                break
+            z, _, rank, svals = np.linalg.lstsq(A, b, rcond=None)
+            cond = float(svals[0] / svals[-1]) if svals[-1] > 0 else float("inf")
+            if rank < A.shape[1] or cond > self.config.cond_max:
+                problem = f"rank condition not met: cond = {cond:.3g} > cond_max = {self.config.cond_max:g}"
+                break
+            P = self.basis.to_matrix(z[: self.L])
+            if not np.all(np.isfinite(z)) or np.min(np.linalg.eigvalsh(P)) <= 0.0:
+                problem = "value not positive definite (evaluated gain not stabilizing)"
+                break
+            K_next = z[self.L :].reshape(self.m, self.n_states)
+            iterations += 1
+            accepted = (K, z, K_next, cond)
+            if np.linalg.norm(K_next - K) <= self.config.tol * np.linalg.norm(K_next):
+                break
+            K = K_next
+        if accepted is None:
+            return self._event(t, REJECTED, f"window refused: {problem}", float("nan"), float("nan"), float("nan"))
+        K_eval, z, K_next, cond = accepted
+        self._fit = (K_eval.copy(), z.copy())
+        self.weights = z[: self.L].copy()
+        self._K = K_next.copy()
+        self.iteration += 1
+        self._detector.reset()
+        note = f"; stopped: {problem}" if problem else ""
+        return self._event(t, UPDATE, f"{iterations} policy iteration(s), cond = {cond:.3g}{note}",
+                           float("nan"), float("nan"), cond, sweeps=iterations)
+
+    def _on_interrupt(self, t: float, reason: str, reset_weights: bool) -> LearnerEvent:
+        self._detector.reset()
+        if reset_weights:
+            return self._restart(t, reason, float("nan"), float("nan"))
+        return self._event(t, REJECTED, reason, float("nan"), float("nan"), float("nan"))
