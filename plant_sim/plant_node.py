@@ -19,8 +19,13 @@ Clock modes
 
 from __future__ import annotations
 
+import json
 import math
+import resource
 import time
+
+import numpy as np
+import rclpy
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -37,11 +42,47 @@ from .simulator import PlantSimulator, Sample
 CLOCK_MODES = ("realtime", "lockstep")
 
 
+class TimingRecorder:
+    """Publish times and command latencies of a run, in preallocated arrays (no work per period
+    beyond two stores); :meth:`summary` gives jitter, latency percentiles and CPU time."""
+
+    def __init__(self, capacity: int) -> None:
+        self.publish = np.full(capacity, np.nan)
+        self.latency = np.full(capacity, np.nan)
+        self.count = 0
+
+    def record(self, publish_time: float, latency: float) -> None:
+        if self.count < self.publish.shape[0]:
+            self.publish[self.count] = publish_time
+            self.latency[self.count] = latency
+        self.count += 1
+
+    def summary(self, dt: float, missed: int, overruns: int) -> dict:
+        k = min(self.count, self.publish.shape[0])
+        periods = np.diff(self.publish[:k])
+        jitter = np.abs(periods - dt) * 1e6
+        lat = self.latency[:k][np.isfinite(self.latency[:k])] * 1e6
+        usage = resource.getrusage(resource.RUSAGE_SELF)
+        pct = (lambda a, q: float(np.percentile(a, q)) if a.size else float("nan"))
+        wall = float(self.publish[k - 1] - self.publish[0]) if k > 1 else float("nan")
+        stats = {
+            "samples": int(self.count), "missed_periods": int(missed), "overruns": int(overruns),
+            "achieved_rate_hz": (k - 1) / wall if k > 1 and wall > 0 else float("nan"),
+            "jitter_us": {"p50": pct(jitter, 50), "p99": pct(jitter, 99), "max": pct(jitter, 100)},
+            "latency_us": {"p50": pct(lat, 50), "p99": pct(lat, 99), "max": pct(lat, 100)},
+            "cpu_s": usage.ru_utime + usage.ru_stime, "wall_s": wall,
+        }
+        stats["text"] = (f"rate {stats['achieved_rate_hz']:.1f} Hz, jitter p99 {stats['jitter_us']['p99']:.0f} us, "
+                         f"latency p50/p99 {stats['latency_us']['p50']:.0f}/{stats['latency_us']['p99']:.0f} us")
+        return stats
+
+
 class PlantSimNode(Node):
     """Publishes the plant state each period and applies the selected controller's commands."""
 
-    def __init__(self) -> None:
-        super().__init__("plant_sim")
+    def __init__(self, **node_options) -> None:
+        """``node_options`` go to ``rclpy.node.Node`` (e.g. ``namespace``, ``cli_args`` when composed)."""
+        super().__init__("plant_sim", **node_options)
         plant = declare_plant(self)
         Q, R = declare_cost(self, plant.n, plant.m)
         rate = declare(self, "rate_hz", 1000.0, "control rate (Hz): one state sample and one step per period",
@@ -57,6 +98,8 @@ class PlantSimNode(Node):
                                 "published (one per period), then stepping stops; 0 = forever", read_only=True)
         self.exit_when_done = declare(self, "exit_when_done", False, "exit the process once duration is reached",
                                       read_only=True)
+        self.stats_file = declare(self, "stats_file", "", "write timing statistics (JSON) here at the end of the "
+                                  "run: periods, missed, jitter, latency, CPU", read_only=True)
         self.min_subscribers = declare(self, "min_subscribers", 1,
                                        "lockstep: wait for this many state subscribers before the first sample",
                                        read_only=True)
@@ -90,11 +133,8 @@ class PlantSimNode(Node):
         self._finished = False
         self._bad_commands = 0
         self._publish_params(0.0)
-        if self.mode == "realtime":
-            self._start()
-            self.timer = self.create_timer(self.sim.dt, self._on_tick)
-        else:
-            self.timer = self.create_timer(0.005, self._on_lockstep_watchdog)
+        self.overruns = 0
+        self.timing = TimingRecorder(int(round(self.duration * rate)) if self.duration > 0 else 600_000)
         self.get_logger().info(
             f"plant_sim: {type(plant).__name__} n={plant.n} m={plant.m}, {rate:g} Hz {self.mode}, "
             f"controller={selected or '(none)'}")
@@ -109,30 +149,46 @@ class PlantSimNode(Node):
         to_time(msg.clock, self.sim.t)
         self.progress_pub.publish(msg)
 
-    def _on_tick(self) -> None:
-        """Realtime: one period per timer tick."""
-        if not self._finished:
-            self._step()
+    def run(self, executor) -> None:
+        """The plant's loop: fixed-rate stepping (realtime) or stepping on commands (lockstep).
 
-    def _on_lockstep_watchdog(self) -> None:
-        """Lockstep: start once subscribers are there; step without a command after the timeout."""
-        if self._finished:
+        Realtime: sample ``k`` is published at ``t_start + k dt`` of the monotonic clock; between
+        ticks the executor handles incoming commands and service calls. A tick more than 10
+        periods late is not caught up: the schedule restarts from now (counted in ``overruns``).
+        """
+        if self.mode == "lockstep":
+            while rclpy.ok() and not (self._finished and self.exit_when_done):
+                executor.spin_once(timeout_sec=0.002)
+                self._on_lockstep_watchdog()
             return
-        if not self._started:
-            if (self.state_pub.get_subscription_count() >= self.min_subscribers
-                    and self.command_sub.get_publisher_count() >= self.min_controllers):
-                self._start()
-            return
-        if time.monotonic() - self._published_mono > self.timeout:
+        dt = self.sim.dt
+        self._start()
+        next_tick = time.monotonic() + dt
+        while rclpy.ok():
+            remaining = next_tick - time.monotonic()
+            if remaining > 0:
+                executor.spin_once(timeout_sec=remaining)
+                continue
+            if self._finished:
+                if self.exit_when_done:
+                    return
+                next_tick += dt
+                continue
             self._step()
+            next_tick += dt
+            if time.monotonic() - next_tick > 10 * dt:
+                self.overruns += 1
+                next_tick = time.monotonic() + dt
 
     def _step(self) -> None:
         if self.duration > 0 and self.sim.seq + 1 >= round(self.duration * self.sim.rate_hz):
             self._finished = True
+            stats = self.timing.summary(self.sim.dt, self.sim.missed_periods, self.overruns)
             self.get_logger().info(f"duration {self.duration:g} s reached: {self.sim.seq + 1} samples published, "
-                                   f"{self.sim.missed_periods} missed periods")
-            if self.exit_when_done:
-                raise SystemExit(0)
+                                   f"{self.sim.missed_periods} missed periods; {stats['text']}")
+            if self.stats_file:
+                with open(self.stats_file, "w") as out:
+                    json.dump(stats, out, indent=2)
             return
         sample, changed = self.sim.step(time.time())
         if changed:
@@ -161,6 +217,7 @@ class PlantSimNode(Node):
         self.sim.mark_published(now)
         self._published_mono = time.monotonic()
         self.state_pub.publish(m)
+        self.timing.record(self._published_mono, sample.command_latency)
 
     def _publish_params(self, t: float) -> None:
         msg = PlantParams()

@@ -258,7 +258,9 @@ def test_chunked_and_per_sample_runs_agree():
         a, b = chunked[name], per_sample[name]
         assert [(e.t, e.kind) for e in a.events] == [(e.t, e.kind) for e in b.events], name
         for ea, eb in zip(a.events, b.events):
-            np.testing.assert_allclose(ea.weights, eb.weights, rtol=1e-9, atol=1e-12)
+            # same arithmetic, different summation order (blocks vs the per-sample path): rounding only
+            scale = np.max(np.abs(eb.weights))
+            np.testing.assert_allclose(ea.weights, eb.weights, rtol=1e-9, atol=1e-11 * scale)
         for pa, pb in zip(s_chunked[name]["J_phases"], s_per_sample[name]["J_phases"]):
             assert pa["J"] == pytest.approx(pb["J"], rel=1e-9)
         scale = np.max(np.abs(b.x), axis=0)

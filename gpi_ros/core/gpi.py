@@ -307,6 +307,20 @@ class GpiLearner(WindowedLearner):
         S.DD[row] += np.tensordot((Dall @ self._Rinv) * w[:, None, None], Dall, axes=([0, 2], [0, 2]))
         self._prev_D = D[-1]
 
+    def _accumulate_one(self, x_prev: np.ndarray, dt: float, x: np.ndarray, u: np.ndarray) -> None:
+        """One step of :meth:`_accumulate` (the per-sample path of the controller node)."""
+        S = self._stats
+        row = S.ptr
+        D = self._input_gradient(x[None, :])[0]
+        D_prev = self._prev_D
+        Rinv = self._Rinv
+        half = 0.5 * dt
+        S.q[row] += half * (x_prev @ self.Q @ x_prev + x @ self.Q @ x)
+        S.uRu[row] += dt * (u @ self.R @ u)
+        S.Du[row] += half * ((D_prev + D) @ u)
+        S.DD[row] += half * (D_prev @ Rinv @ D_prev.T + D @ Rinv @ D.T)
+        self._prev_D = D
+
     # --------------------------------------------------------------- decisions
     def _finish_subinterval(self, t: float, x: np.ndarray, last: bool) -> tuple[list[LearnerEvent], bool]:
         phi = self.basis.features(x[None, :])[0]

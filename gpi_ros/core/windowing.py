@@ -68,8 +68,21 @@ class WindowedLearner(ABC):
         return self._closed
 
     def observe(self, t: float, x: np.ndarray, u: np.ndarray) -> list[LearnerEvent]:
-        """Feed one sample; ``u`` was applied over the period that ended at ``t``."""
-        return self.observe_batch(np.array([t], float), np.asarray(x, float)[None, :], np.asarray(u, float).reshape(1, -1))
+        """Feed one sample; ``u`` was applied over the period that ended at ``t``.
+
+        The common case (inside a sub-interval, a regular step, finite data) takes a lean path
+        with the same arithmetic as :meth:`observe_batch` on one sample.
+        """
+        x = np.asarray(x, float)
+        u = np.asarray(u, float).reshape(-1)
+        if self._x_prev is not None and x.shape == (self.n_states,) and u.shape == (self.n_inputs,):
+            dt = t - self._t_prev
+            if (t < self._next_boundary - TIME_TOLERANCE and 0.0 < dt <= self.max_gap
+                    and np.isfinite(x).all() and np.isfinite(u).all()):
+                self._accumulate_one(self._x_prev, dt, x, u)
+                self._t_prev, self._x_prev = t, x.copy()
+                return []
+        return self.observe_batch(np.array([t], float), x[None, :], u.reshape(1, -1))
 
     def observe_batch(self, t: np.ndarray, X: np.ndarray, U: np.ndarray) -> list[LearnerEvent]:
         """Feed consecutive samples (times ``t (N,)``, states ``X (N, n)``, inputs ``U (N, m)``).
@@ -108,6 +121,10 @@ class WindowedLearner(ABC):
     @abstractmethod
     def _accumulate(self, x_prev: np.ndarray, dt: np.ndarray, X: np.ndarray, U: np.ndarray) -> None:
         """Add the steps ``x_prev -> X[0] -> ... -> X[-1]`` (durations ``dt``, inputs ``U``)."""
+
+    def _accumulate_one(self, x_prev: np.ndarray, dt: float, x: np.ndarray, u: np.ndarray) -> None:
+        """One step ``x_prev -> x``; learners may override with a lean single-step version."""
+        self._accumulate(x_prev, np.array([dt]), x[None, :], u[None, :])
 
     @abstractmethod
     def _finish_subinterval(self, t: float, x: np.ndarray, last: bool) -> tuple[list[LearnerEvent], bool]:

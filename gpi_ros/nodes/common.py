@@ -6,16 +6,19 @@ arrays and objects and back.
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 from typing import Any, Callable, Sequence
 
 import numpy as np
 import rclpy
+import rclpy.executors
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.utilities import remove_ros_args
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from gpi_ros.core.errors import ConfigError
@@ -143,17 +146,46 @@ def from_time(msg_time) -> float:
     return msg_time.sec + 1e-9 * msg_time.nanosec
 
 
+EXECUTORS = ("single", "events")
+
+
+def make_executor(kind: str):
+    """``single``: rclpy's SingleThreadedExecutor; ``events``: rclpy.experimental.EventsExecutor."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    if kind == "single":
+        return rclpy.executors.SingleThreadedExecutor()
+    raise ConfigError("executor", f"expected one of {', '.join(EXECUTORS)}, got {kind!r}")
+
+
 def spin(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """``rclpy.init``, build the node, spin until shutdown; a clean exit on Ctrl-C / SIGTERM.
 
-    A node that cannot start because of a bad parameter prints the error and exits 2.
+    Non-ROS arguments: ``--executor single|events`` (default: the environment variable
+    ``GPI_ROS_EXECUTOR``, else ``single``). A node with a ``run(executor)`` method (the plant's
+    fixed-rate loop) drives the executor itself; others are spun with ``spin_once`` until
+    shutdown. A node that cannot start because of a bad parameter prints the error and exits 2.
     """
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    rclpy.init(args=args)
+    argv = list(sys.argv if args is None else args)
+    parser = argparse.ArgumentParser(prog=os.path.basename(argv[0]) if argv else "node")
+    parser.add_argument("--executor", choices=EXECUTORS, default=os.environ.get("GPI_ROS_EXECUTOR", "single"),
+                        help="rclpy executor (events: rclpy.experimental.EventsExecutor)")
+    options = parser.parse_args(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
     node = None
     try:
+        executor = make_executor(options.executor)
         node = make_node()
-        rclpy.spin(node)
+        executor.add_node(node)
+        run = getattr(node, "run", None)
+        if run is not None:
+            run(executor)
+        else:
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigError as exc:
@@ -161,10 +193,6 @@ def spin(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> in
         return 2
     finally:
         if node is not None:
-            close = getattr(node, "close", None)
-            if close is not None:
-                close()
             node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        rclpy.try_shutdown()
     return 0

@@ -71,8 +71,9 @@ LEARNER_TYPES = ("gpi", "offpolicy")
 class GpiControllerNode(Node):
     """Feeds every state sample to the learner and answers it with the learner's policy."""
 
-    def __init__(self) -> None:
-        super().__init__("gpi_controller")
+    def __init__(self, **node_options) -> None:
+        """``node_options`` go to ``rclpy.node.Node`` (e.g. ``namespace``, ``cli_args`` when composed)."""
+        super().__init__("gpi_controller", **node_options)
         self.name = declare(self, "name", "gpi", "controller name: ForceCommand.source", read_only=True)
         n = declare(self, "model.n", 4, "state dimension", read_only=True)
         m = declare(self, "model.m", 1, "input dimension", read_only=True)

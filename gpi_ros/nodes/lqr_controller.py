@@ -24,8 +24,9 @@ from gpi_ros_interfaces.msg import ForceCommand, PlantState
 class LqrControllerNode(Node):
     """Answers every state sample with ``u = -Kx``."""
 
-    def __init__(self) -> None:
-        super().__init__("lqr_controller")
+    def __init__(self, **node_options) -> None:
+        """``node_options`` go to ``rclpy.node.Node`` (e.g. ``namespace``, ``cli_args`` when composed)."""
+        super().__init__("lqr_controller", **node_options)
         self.name = declare(self, "name", "lqr", "controller name: ForceCommand.source", read_only=True)
         plant = declare_plant(self, "model")
         Q, R = declare_cost(self, plant.n, plant.m)

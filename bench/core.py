@@ -1,0 +1,471 @@
+"""Offline benchmarks of the pure-numpy core: runner, learner updates, per-sample control path.
+
+Run from the repository root::
+
+    .venv/bin/python bench/core.py [--repeat N] [--json FILE] [--profile]
+
+and read the markdown table it prints (``docs/benchmarks.md`` explains each row).
+Every measurement uses the scenarios of ``config/paper.yaml`` and
+``config/recommended.yaml`` (the seed paper's 60 s experiment at 1 kHz):
+
+1. ``runner``: wall time of :func:`gpi_ros.core.runner.simulate` for one controller
+   over the whole 60 s run (construction by ``build_controller`` not timed), after one
+   untimed warm-up run; median and min over ``--repeat`` runs. Target 0.2 s.
+2. ``update``: one window-end decision of a learner (``_decide``: rows from the stored
+   statistics, least squares, checks), on a learner captured exactly at the decision
+   of the run's first window; each call works on a fresh ``copy.deepcopy`` of it
+   (the copy is not timed). Target 50 µs for the paper settings.
+3. ``per sample``: ``observe(t, x, u)`` + ``act(t, x)`` per sample, the controller
+   node's control path, replaying the recorded 60 s closed loop; and
+   :meth:`plant_sim.simulator.PlantSimulator.step` (the plant node's period).
+
+Nothing here is a test: the script only prints numbers and PASS/FAIL against the
+targets; its exit code is 0 whatever the numbers are.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import cProfile
+import io
+import json
+import math
+import os
+import platform
+import pstats
+import statistics
+import sys
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy
+
+from gpi_ros.core.controllers import Controller
+from gpi_ros.core.runner import Trajectory, simulate
+from gpi_ros.core.scenario import Scenario, build_controller, load_scenario
+from plant_sim.simulator import PlantSimulator
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER = ROOT / "config" / "paper.yaml"
+RECOMMENDED = ROOT / "config" / "recommended.yaml"
+
+RUNNER_TARGET_S = 0.2
+UPDATE_TARGET_S = 50e-6
+#: decision calls timed per ``--repeat`` (each on a fresh copy of the captured learner)
+UPDATE_CALLS_PER_REPEAT = 100
+#: (config, controller) pairs of the runner rows; the off-policy learner has no target
+RUNNER_CASES = [(PAPER, "gpi"), (PAPER, "gpi_paper"), (PAPER, "lqr"), (PAPER, "damping"),
+                (PAPER, "offpolicy"), (RECOMMENDED, "gpi")]
+NOTES = {
+    "a": "Target n/a: the off-policy learner probes (u = -Kx + e(t)) for 4 s after each of the two "
+         "(re)starts, 8 s of the 60 s, and the runner can roll the loop forward in vectorized blocks "
+         "only while the controller is a fixed gain, so those 8000 samples go one by one through "
+         "observe/act/plant.step.",
+    "b": "Target applies to the paper settings (T = 6.6 s, n = 30, sweeps = 1); the recommended "
+         "settings are reported per update and per sweep without a target.",
+    "c": "Worst case of the recommended settings: the same window with sweep_tol = 0, so the "
+         "sweeps run to the limit of 20 unless the weights stop moving exactly.",
+    "d": "The whole observe() of the sample that closes the window: the last step's integrals, the "
+         "change test, _decide and the start of the next window (no target; for comparison).",
+    "e": "Over every sample of one replay of the 60 s run (resets included); max includes the "
+         "window-end decisions.",
+}
+
+
+@dataclass
+class Row:
+    """One line of the table; times in seconds."""
+
+    group: str
+    what: str
+    config: str
+    controller: str
+    median: float
+    min: float
+    mean: float
+    p99: float
+    max: float
+    n: int
+    target: float | None = None
+    note: str = ""
+
+    @property
+    def result(self) -> str:
+        """PASS/FAIL of the median against the target, ``n/a`` without one."""
+        if self.target is None:
+            return "n/a" if self.note == "a" else "–"
+        return "PASS" if self.median <= self.target else "FAIL"
+
+
+class BenchError(RuntimeError):
+    """A benchmark's setup did not reproduce the run it measures (e.g. a different decision)."""
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run every benchmark, print the machine facts and the table; optionally write JSON."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=7, help="timed runs per runner row (default 7); "
+                        f"the update rows time {UPDATE_CALLS_PER_REPEAT} x repeat calls")
+    parser.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write the results as JSON")
+    parser.add_argument("--profile", action="store_true",
+                        help="print a cProfile of every row that misses its target (and of the n/a rows)")
+    args = parser.parse_args(argv)
+    if args.repeat < 1:
+        parser.error("--repeat must be at least 1")
+    facts = machine_facts()
+    scenarios = {path: load_scenario(path) for path in (PAPER, RECOMMENDED)}
+    rows: list[Row] = []
+    for path, name in RUNNER_CASES:
+        rows.append(bench_runner(scenarios[path], path, name, args.repeat))
+    rows += bench_updates(scenarios, args.repeat)
+    rows += bench_per_sample(scenarios)
+    facts["loadavg_end"] = _loadavg()
+    print(format_facts(facts))
+    print()
+    print(format_table(rows))
+    if args.profile:
+        for row in rows:
+            if row.result not in ("FAIL", "n/a"):
+                continue
+            scenario = scenarios[_path_of(row.config)]
+            print()
+            if row.group == "runner":
+                print(profile_runner(scenario, row.controller))
+            elif row.group == "update":
+                print(profile_decide(scenario, row.controller, UPDATE_CALLS_PER_REPEAT * args.repeat))
+    if args.json is not None:
+        args.json.write_text(json.dumps({"machine": facts, "rows": [dict(asdict(r), result=r.result) for r in rows],
+                                         "notes": NOTES}, indent=2) + "\n")
+    return 0
+
+
+# ------------------------------------------------------------------ benchmarks
+def bench_runner(scenario: Scenario, path: Path, name: str, repeat: int) -> Row:
+    """Wall time of ``simulate`` over the whole scenario for controller ``name`` (1.)."""
+    spec = scenario.controller(name)
+    simulate(scenario, build_controller(spec, scenario), name=name)  # warm-up (also fills the ZOH cache)
+    times = []
+    for _ in range(repeat):
+        controller = build_controller(spec, scenario)
+        start = time.perf_counter()
+        simulate(scenario, controller, name=name)
+        times.append(time.perf_counter() - start)
+    is_offpolicy = spec.type == "offpolicy"
+    return _row("runner", "simulate 60 s @ 1 kHz", path, name, times,
+                target=None if is_offpolicy else RUNNER_TARGET_S, note="a" if is_offpolicy else "")
+
+
+def bench_updates(scenarios: dict[Path, Scenario], repeat: int) -> list[Row]:
+    """Window-end decisions of the learners at the first window of the run (2.)."""
+    calls = UPDATE_CALLS_PER_REPEAT * repeat
+    rows = []
+    for path, name, target, note in [(PAPER, "gpi", UPDATE_TARGET_S, ""), (PAPER, "gpi_paper", UPDATE_TARGET_S, ""),
+                                     (RECOMMENDED, "gpi", None, "b"), (PAPER, "offpolicy", None, "")]:
+        scenario = scenarios[path]
+        capture = capture_first_decision(scenario, name)
+        times, sweeps = time_decide(capture, calls)
+        gpi = scenario.controller(name).type == "gpi"
+        what = "update (_decide)" if gpi else "window-end solve (_decide)"
+        if sweeps > 1:
+            what += f", {sweeps} sweeps" if gpi else f", {sweeps} policy iterations"
+        rows.append(_row("update", what, path, name, times, target=target, note=note))
+        if sweeps > 1:
+            per = [t / sweeps for t in times]
+            rows.append(_row("update", "per sweep" if gpi else "per policy iteration", path, name, per))
+        if path == RECOMMENDED:  # worst case: every sweep the config allows
+            forced = replace(capture, at_decide=_with_config(capture.at_decide, sweep_tol=0.0))
+            times, sweeps = time_decide(forced, calls, check=False)
+            rows.append(_row("update", f"update (_decide), {sweeps} sweeps", path, name, times, note="c"))
+            rows.append(_row("update", "per sweep", path, name, [t / sweeps for t in times]))
+        if path == PAPER and name == "gpi":
+            rows.append(_row("update", "window-closing observe()", path, name, time_closing_observe(capture, calls),
+                             note="d"))
+    return rows
+
+
+def bench_per_sample(scenarios: dict[Path, Scenario]) -> list[Row]:
+    """``observe`` + ``act`` per sample for the learners, ``PlantSimulator.step`` (3.)."""
+    rows = []
+    for path, name in [(PAPER, "gpi"), (RECOMMENDED, "gpi"), (PAPER, "offpolicy")]:
+        times = replay_control_path(scenarios[path], name)
+        rows.append(_row("per sample", "observe() + act()", path, name, times, note="e"))
+    submit, step = replay_plant_simulator(scenarios[PAPER])
+    rows.append(_row("per sample", "PlantSimulator.submit()", PAPER, "lqr", submit, note="e"))
+    rows.append(_row("per sample", "PlantSimulator.step()", PAPER, "lqr", step, note="e"))
+    return rows
+
+
+@dataclass(frozen=True)
+class Capture:
+    """A learner captured at the first window-end decision of a run.
+
+    Attributes
+    ----------
+    before
+        The learner after every sample before the deciding one.
+    at_decide
+        The learner inside that sample's ``observe``, just before ``_decide``.
+    t, x, u
+        The deciding sample.
+    kind, sweeps
+        The decision the run took there (to check the replay).
+    """
+
+    before: Controller
+    at_decide: Controller
+    t: float
+    x: np.ndarray
+    u: np.ndarray
+    kind: str
+    sweeps: int
+
+
+def capture_first_decision(scenario: Scenario, name: str) -> Capture:
+    """Replay the run of ``name`` up to its first update and capture the learner at that decision.
+
+    The closed loop is simulated once; a fresh learner fed the same samples reproduces
+    the learner's state (the runner's batches and single samples give the same
+    decisions). Its ``_decide`` is wrapped on one copy only, to deep-copy the learner
+    at the moment of the call; the source is not changed.
+    """
+    spec = scenario.controller(name)
+    traj = simulate(scenario, build_controller(spec, scenario), name=name)
+    first = next(e for e in traj.events if e.kind == "update")
+    k = int(round(first.t * scenario.rate_hz))
+    learner = build_controller(spec, scenario)
+    _feed(learner, scenario, traj, 0, k)
+    before = copy.deepcopy(learner)
+    captured: dict[str, Any] = {}
+
+    def hook(t: float) -> Any:
+        del learner.__dict__["_decide"]
+        captured["learner"] = copy.deepcopy(learner)
+        return learner._decide(t)
+
+    learner._decide = hook
+    events = learner.observe(traj.t[k], traj.x[k], traj.u[k])
+    if "learner" not in captured or not events or events[-1].kind != first.kind or events[-1].sweeps != first.sweeps:
+        raise BenchError(f"{name}: replay did not reproduce the decision at t = {first.t:g} ({first.kind})")
+    return Capture(before=before, at_decide=captured["learner"], t=float(traj.t[k]), x=traj.x[k].copy(),
+                   u=traj.u[k].copy(), kind=first.kind, sweeps=first.sweeps)
+
+
+def time_decide(capture: Capture, calls: int, check: bool = True) -> tuple[list[float], int]:
+    """Time ``_decide`` on fresh copies of the captured learner; returns (times, sweeps of the decision)."""
+    times = []
+    sweeps = 0
+    for i in range(calls + 1):  # the first call is a warm-up
+        learner = copy.deepcopy(capture.at_decide)
+        start = time.perf_counter()
+        event = learner._decide(capture.t)
+        elapsed = time.perf_counter() - start
+        if check and (event is None or event.kind != capture.kind or event.sweeps != capture.sweeps):
+            raise BenchError(f"decision at t = {capture.t:g} differs from the run's ({capture.kind})")
+        sweeps = 0 if event is None else event.sweeps
+        if i:
+            times.append(elapsed)
+    return times, sweeps
+
+
+def time_closing_observe(capture: Capture, calls: int) -> list[float]:
+    """Time the whole ``observe`` of the sample that closes the window, on fresh copies."""
+    times = []
+    for i in range(calls + 1):
+        learner = copy.deepcopy(capture.before)
+        start = time.perf_counter()
+        learner.observe(capture.t, capture.x, capture.u)
+        elapsed = time.perf_counter() - start
+        if i:
+            times.append(elapsed)
+    return times
+
+
+def replay_control_path(scenario: Scenario, name: str) -> list[float]:
+    """Per-sample time of ``[notify_state_reset +] observe + act`` over the recorded closed loop.
+
+    This is what the controller node does per state message. The replayed commands
+    are checked against the run's inputs, so the replay is the run's control path.
+    """
+    spec = scenario.controller(name)
+    traj = simulate(scenario, build_controller(spec, scenario), name=name)
+    reset_steps = _reset_steps(scenario)
+    learner = build_controller(spec, scenario)
+    times = []
+    worst = 0.0
+    clock = time.perf_counter
+    for k in range(traj.t.shape[0]):
+        t, x, u = float(traj.t[k]), traj.x[k], traj.u[k]
+        start = clock()
+        if k in reset_steps:
+            learner.notify_state_reset(t)
+        learner.observe(t, x, u)
+        u_next = learner.act(t, x)
+        times.append(clock() - start)
+        if k + 1 < traj.t.shape[0]:
+            worst = max(worst, float(np.max(np.abs(u_next - traj.u[k + 1]))))
+    if worst > 1e-8:
+        raise BenchError(f"{name}: replayed commands differ from the run's by {worst:.3g}")
+    return times
+
+
+def replay_plant_simulator(scenario: Scenario) -> tuple[list[float], list[float]]:
+    """Per-period time of ``PlantSimulator.submit`` and ``.step`` over the scenario, under its LQR."""
+    controller = build_controller(scenario.controller("lqr"), scenario)
+    sim = PlantSimulator(plant=scenario.plant, x0=scenario.x0, rate_hz=scenario.rate_hz, Q=scenario.Q,
+                         R=scenario.R, selected="lqr")
+    for event in scenario.events:
+        sim.schedule_damage(event.set, event.reset_state, event.x0, at_time=event.t)
+    sim.plant.step(sim.x, np.zeros(sim.plant.m), sim.dt, sim.Q, sim.R)  # fill the ZOH cache
+    submit, step = [], []
+    clock = time.perf_counter
+    for _ in range(scenario.steps):
+        u = controller.act(sim.t, sim.x)
+        start = clock()
+        sim.submit("lqr", sim.seq, u, received=start)
+        middle = clock()
+        sim.step(middle)
+        end = clock()
+        submit.append(middle - start)
+        step.append(end - middle)
+    if sim.missed_periods:
+        raise BenchError(f"PlantSimulator missed {sim.missed_periods} periods")
+    return submit, step
+
+
+def profile_runner(scenario: Scenario, name: str, lines: int = 20) -> str:
+    """cProfile of one ``simulate`` run of ``name``, by internal time (a text block)."""
+    controller = build_controller(scenario.controller(name), scenario)
+    profiler = cProfile.Profile()
+    profiler.enable()
+    simulate(scenario, controller, name=name)
+    profiler.disable()
+    return _profile_text(profiler, f"simulate({scenario.name}, {name}), one run", lines)
+
+
+def profile_decide(scenario: Scenario, name: str, calls: int, lines: int = 20) -> str:
+    """cProfile of ``calls`` window-end decisions of ``name`` (copies made before profiling)."""
+    capture = capture_first_decision(scenario, name)
+    learners = [copy.deepcopy(capture.at_decide) for _ in range(calls)]
+    profiler = cProfile.Profile()
+    profiler.enable()
+    for learner in learners:
+        learner._decide(capture.t)
+    profiler.disable()
+    return _profile_text(profiler, f"_decide of {scenario.name}/{name}, {calls} calls", lines)
+
+
+# ------------------------------------------------------------------ output
+def machine_facts() -> dict[str, Any]:
+    """CPU model, cores, Python, numpy/scipy and BLAS, load average now."""
+    model = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
+        blas_name = f"{blas.get('name', '?')} {blas.get('version', '')}".strip()
+    except (TypeError, KeyError, AttributeError):
+        blas_name = "unknown"
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {"cpu": model, "cores": os.cpu_count(), "cores_usable": usable,
+            "python": f"{platform.python_implementation()} {platform.python_version()}",
+            "numpy": np.__version__, "scipy": scipy.__version__, "blas": blas_name,
+            "platform": platform.platform(), "loadavg_start": _loadavg()}
+
+
+def format_facts(facts: dict[str, Any]) -> str:
+    """The machine facts as a markdown list."""
+    return "\n".join([
+        f"- CPU: {facts['cpu']}, {facts['cores']} cores ({facts['cores_usable']} usable)",
+        f"- {facts['python']}, numpy {facts['numpy']}, scipy {facts['scipy']}, BLAS {facts['blas']}",
+        f"- {facts['platform']}",
+        f"- load average (1/5/15 min) at start: {facts['loadavg_start']}, at end: {facts['loadavg_end']}",
+    ])
+
+
+def format_table(rows: list[Row]) -> str:
+    """The rows as a markdown table, then the footnotes that rows refer to."""
+    head = ["group", "measurement", "config", "controller", "median", "min", "mean", "p99", "max", "n", "target",
+            "result"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    for r in rows:
+        what = f"{r.what} [{r.note}]" if r.note else r.what
+        cells = [r.group, what, r.config, r.controller, _duration(r.median, r.group), _duration(r.min, r.group),
+                 _duration(r.mean, r.group), _duration(r.p99, r.group), _duration(r.max, r.group), str(r.n),
+                 "–" if r.target is None else f"≤ {_duration(r.target, r.group)}", r.result]
+        lines.append("| " + " | ".join(cells) + " |")
+    used = sorted({r.note for r in rows if r.note})
+    lines.append("")
+    lines += [f"[{key}] {NOTES[key]}" for key in used]
+    lines.append("")
+    lines.append("Statistics over n timed runs (runner), calls (update) or samples (per sample); result "
+                 "compares the median with the target. On a loaded machine max (and p99) include preemption.")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------ helpers
+def _row(group: str, what: str, path: Path, controller: str, times: list[float], target: float | None = None,
+         note: str = "") -> Row:
+    return Row(group=group, what=what, config=path.name, controller=controller, median=statistics.median(times),
+               min=min(times), mean=statistics.fmean(times), p99=float(np.percentile(times, 99)), max=max(times),
+               n=len(times), target=target, note=note)
+
+
+def _profile_text(profiler: cProfile.Profile, title: str, lines: int) -> str:
+    out = io.StringIO()
+    pstats.Stats(profiler, stream=out).strip_dirs().sort_stats("tottime").print_stats(lines)
+    body = "\n".join(line.rstrip() for line in out.getvalue().splitlines() if line.strip())
+    return f"cProfile of {title} (sorted by tottime, top {lines}):\n```\n{body}\n```"
+
+
+def _duration(seconds: float, group: str) -> str:
+    if group == "runner":
+        return f"{seconds:.3f} s"
+    us = seconds * 1e6
+    return f"{us:.1f} µs" if us < 1000 else f"{us / 1000:.2f} ms"
+
+
+def _path_of(config_name: str) -> Path:
+    return next(p for p in (PAPER, RECOMMENDED) if p.name == config_name)
+
+
+def _loadavg() -> str:
+    try:
+        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:
+        return "unknown"
+
+
+def _reset_steps(scenario: Scenario) -> set[int]:
+    """Samples at which the runner calls ``notify_state_reset`` (same rounding as the runner)."""
+    return {max(0, math.ceil(ev.t * scenario.rate_hz - 1e-9)) for ev in scenario.events if ev.reset_state}
+
+
+def _feed(learner: Controller, scenario: Scenario, traj: Trajectory, k0: int, k1: int) -> None:
+    """Feed samples ``k0 .. k1 - 1`` of ``traj`` as the runner does (resets notified first)."""
+    starts = sorted(s for s in _reset_steps(scenario) if k0 <= s < k1)
+    bounds = [k0, *starts, k1]
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        if a in starts:
+            learner.notify_state_reset(float(traj.t[a]))
+        if b > a:
+            learner.observe_batch(traj.t[a:b], traj.x[a:b], traj.u[a:b])
+
+
+def _with_config(learner: Controller, **changes: Any) -> Controller:
+    """A copy of ``learner`` with config fields changed (only for the benchmark)."""
+    other = copy.deepcopy(learner)
+    other.config = replace(other.config, **changes)
+    return other
+
+
+if __name__ == "__main__":
+    sys.exit(main())
