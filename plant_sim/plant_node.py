@@ -98,13 +98,16 @@ class PlantSimNode(Node):
                                 "published (one per period), then stepping stops; 0 = forever", read_only=True)
         self.exit_when_done = declare(self, "exit_when_done", False, "exit the process once duration is reached",
                                       read_only=True)
+        self.wake_margin = declare(self, "wake_margin", 0.0003, "realtime: seconds before a tick at which the "
+                                   "loop stops sleeping in the executor and polls (executor wake-up overshoot)",
+                                   read_only=True)
         self.stats_file = declare(self, "stats_file", "", "write timing statistics (JSON) here at the end of the "
                                   "run: periods, missed, jitter, latency, CPU", read_only=True)
         self.min_subscribers = declare(self, "min_subscribers", 1,
-                                       "lockstep: wait for this many state subscribers before the first sample",
+                                       "wait for this many state subscribers before the first sample",
                                        read_only=True)
         self.min_controllers = declare(self, "min_controllers", 1,
-                                       "lockstep: wait for this many command publishers before the first sample",
+                                       "wait for this many command publishers before the first sample",
                                        read_only=True)
         self.known = set(declare(self, "controllers", [""], "controller names select_controller accepts "
                                  "(besides any source that has sent a command); [''] = any", read_only=True)) - {""}
@@ -152,22 +155,33 @@ class PlantSimNode(Node):
     def run(self, executor) -> None:
         """The plant's loop: fixed-rate stepping (realtime) or stepping on commands (lockstep).
 
+        Both modes first wait until ``min_subscribers`` state subscribers and
+        ``min_controllers`` command publishers are matched, so the run starts connected.
         Realtime: sample ``k`` is published at ``t_start + k dt`` of the monotonic clock; between
-        ticks the executor handles incoming commands and service calls. A tick more than 10
-        periods late is not caught up: the schedule restarts from now (counted in ``overruns``).
+        ticks the executor handles commands and service calls (it sleeps in the executor until
+        ``wake_margin`` before the tick, then polls, because the executor's wake-up overshoots).
+        A tick more than 10 periods late is not caught up: the schedule restarts from now
+        (counted in ``overruns``).
         """
+        while rclpy.ok() and not self._ready():
+            executor.spin_once(timeout_sec=0.01)
         if self.mode == "lockstep":
+            self._start()
             while rclpy.ok() and not (self._finished and self.exit_when_done):
                 executor.spin_once(timeout_sec=0.002)
                 self._on_lockstep_watchdog()
             return
         dt = self.sim.dt
+        margin = min(self.wake_margin, 0.5 * dt)
         self._start()
         next_tick = time.monotonic() + dt
         while rclpy.ok():
             remaining = next_tick - time.monotonic()
+            if remaining > margin:
+                executor.spin_once(timeout_sec=remaining - margin)
+                continue
             if remaining > 0:
-                executor.spin_once(timeout_sec=remaining)
+                executor.spin_once(timeout_sec=0.0)
                 continue
             if self._finished:
                 if self.exit_when_done:
@@ -179,6 +193,15 @@ class PlantSimNode(Node):
             if time.monotonic() - next_tick > 10 * dt:
                 self.overruns += 1
                 next_tick = time.monotonic() + dt
+
+    def _on_lockstep_watchdog(self) -> None:
+        """Lockstep: step without the command once ``lockstep_timeout`` s have passed since the last sample."""
+        if self._started and not self._finished and time.monotonic() - self._published_mono > self.timeout:
+            self._step()
+
+    def _ready(self) -> bool:
+        return (self.state_pub.get_subscription_count() >= self.min_subscribers
+                and self.command_sub.get_publisher_count() >= self.min_controllers)
 
     def _step(self) -> None:
         if self.duration > 0 and self.sim.seq + 1 >= round(self.duration * self.sim.rate_hz):

@@ -164,14 +164,14 @@ def spin(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> in
     """``rclpy.init``, build the node, spin until shutdown; a clean exit on Ctrl-C / SIGTERM.
 
     Non-ROS arguments: ``--executor single|events`` (default: the environment variable
-    ``GPI_ROS_EXECUTOR``, else ``single``). A node with a ``run(executor)`` method (the plant's
+    ``GPI_ROS_EXECUTOR``, else ``events``, the faster one measured in docs/benchmarks.md). A node with a ``run(executor)`` method (the plant's
     fixed-rate loop) drives the executor itself; others are spun with ``spin_once`` until
     shutdown. A node that cannot start because of a bad parameter prints the error and exits 2.
     """
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     argv = list(sys.argv if args is None else args)
     parser = argparse.ArgumentParser(prog=os.path.basename(argv[0]) if argv else "node")
-    parser.add_argument("--executor", choices=EXECUTORS, default=os.environ.get("GPI_ROS_EXECUTOR", "single"),
+    parser.add_argument("--executor", choices=EXECUTORS, default=os.environ.get("GPI_ROS_EXECUTOR", "events"),
                         help="rclpy executor (events: rclpy.experimental.EventsExecutor)")
     options = parser.parse_args(remove_ros_args(argv)[1:])
     rclpy.init(args=argv)
