@@ -1,0 +1,60 @@
+"""The scenario -> ROS 2 nodes mapping (gpi_ros.stack) and the committed parameter file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from gpi_ros.core.errors import ConfigError
+from gpi_ros.core.scenario import load_scenario
+from gpi_ros.stack import build_stack
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_committed_params_file_is_up_to_date():
+    # config/paper_params.yaml is what `gpi-ros params config/paper.yaml --controllers gpi,lqr` writes
+    stack = build_stack(load_scenario(ROOT / "config" / "paper.yaml"), clock_mode="realtime",
+                        controllers=["gpi", "lqr"])
+    committed = yaml.safe_load((ROOT / "config" / "paper_params.yaml").read_text())
+    assert committed == stack.params_document()
+
+
+def test_side_by_side_gives_each_controller_its_plant():
+    stack = build_stack(load_scenario(ROOT / "config" / "paper.yaml"), clock_mode="lockstep",
+                        controllers=["gpi", "lqr"], extra_subscribers=1)
+    labels = sorted(node.label for node in stack.nodes)
+    assert labels == ["/gpi/gpi", "/gpi/plant_sim", "/lqr/lqr", "/lqr/plant_sim"]
+    plants = {node.namespace: node for node in stack.nodes if node.executable == "plant_sim"}
+    assert plants["/gpi"].parameters["controller"] == "gpi"
+    assert plants["/gpi"].parameters["min_subscribers"] == 2  # controller + recorder
+    # two lockstep plants: one simulation clock each
+    assert ("/clock", "/gpi/clock") in plants["/gpi"].remaps
+
+
+def test_parameters_carry_the_scenario_values():
+    scenario = load_scenario(ROOT / "config" / "recommended.yaml")
+    stack = build_stack(scenario, controllers=["gpi"])
+    gpi = next(n for n in stack.nodes if n.executable == "gpi_controller").parameters
+    assert gpi["learner.T"] == 3.3 and gpi["learner.sweeps"] == 20 and gpi["learner.delta2"] == 0.1
+    assert gpi["model.b"] == [0.0, 0.0, 0.0, 1.0]
+    plant = next(n for n in stack.nodes if n.executable == "plant_sim").parameters
+    assert plant["plant.springs"] == [1.0, 1.0, 30.0] and plant["rate_hz"] == 1000.0
+
+
+def test_shared_layout_selects_one_controller():
+    stack = build_stack(load_scenario(ROOT / "config" / "paper.yaml"), layout="shared",
+                        controllers=["gpi", "lqr"], namespace="plant", select="lqr")
+    plant = next(n for n in stack.nodes if n.executable == "plant_sim")
+    assert plant.namespace == "/plant" and plant.parameters["controller"] == "lqr"
+    assert plant.parameters["min_controllers"] == 2
+
+
+@pytest.mark.parametrize("kwargs, field", [({"layout": "ring"}, "layout"), ({"clock_mode": "fast"}, "clock_mode"),
+                                           ({"layout": "shared", "select": "nope"}, "select")])
+def test_bad_stack_options(kwargs, field):
+    with pytest.raises(ConfigError) as err:
+        build_stack(load_scenario(ROOT / "config" / "paper.yaml"), **kwargs)
+    assert err.value.field == field
