@@ -78,7 +78,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
     run_dir = Path(args.out) if args.out else default_run_dir(stack.scenario.name)
     print(f"launching {len(stack.nodes)} nodes ({stack.layout}, {stack.clock_mode}) into {run_dir}",
           file=sys.stderr)
-    result = launch(stack, run_dir, record=not args.no_record)
+    result = launch(stack, run_dir, record=not args.no_record, composed=args.composed, executor_kind=args.executor)
     print(f"finished in {result.wall_time:.1f} s", file=sys.stderr)
     if result.bag is not None:
         print(f"recording: {result.bag}")
@@ -194,6 +194,10 @@ def build_parser() -> argparse.ArgumentParser:
     launch.add_argument("--fast", action="store_true", help="lockstep: deterministic, as fast as possible")
     launch.add_argument("--out", "-o", help="run directory (default runs/<scenario>-<time>)")
     launch.add_argument("--no-record", action="store_true", help="do not record a bag")
+    launch.add_argument("--composed", action="store_true",
+                        help="all nodes in one process on one executor (the recorder stays separate)")
+    launch.add_argument("--executor", choices=("events", "single"), help="rclpy executor of the nodes "
+                        "(default: events)")
     launch.set_defaults(func=_cmd_launch)
 
     demo = sub.add_parser("demo", help="the paper experiment through ROS 2: run, record, analyse, print J")

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import rclpy
+import yaml
 from rclpy.executors import SingleThreadedExecutor
 
 from gpi_ros.core.errors import GpiRosError
@@ -46,8 +47,13 @@ class LaunchResult:
 
 
 def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: bool = True,
-           timeout: float | None = None) -> LaunchResult:
-    """Run ``stack`` to completion; see the module docstring."""
+           timeout: float | None = None, composed: bool = False, executor_kind: str | None = None) -> LaunchResult:
+    """Run ``stack`` to completion; see the module docstring.
+
+    ``composed`` runs every node of the stack in one process on one executor
+    (:mod:`gpi_ros.compose`) instead of one process per node; ``executor_kind``
+    (``events``/``single``) overrides the nodes' default executor.
+    """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     params = stack.write_params(run_dir / "params.yaml")
@@ -55,7 +61,7 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
     duration = stack.scenario.duration
     if timeout is None:  # generous: lockstep speed depends on the machine
         timeout = 30.0 + (3.0 if stack.clock_mode == "realtime" else 10.0) * duration
-    group = ProcessGroup(run_dir / "logs")
+    group = ProcessGroup(run_dir / "logs", extra_env={"GPI_ROS_EXECUTOR": executor_kind} if executor_kind else None)
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("gpi_ros_launcher", context=context)
@@ -77,12 +83,19 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
                 raise LaunchError(f"{bag} exists already: choose another --out directory")
             group.start_node("recorder", "recorder", args=["--all", "-o", str(bag)])
         plants = []
-        for spec in stack.nodes:  # controllers first, so the plants find them
-            if spec.executable != "plant_sim":
-                group.start_node(spec.label, spec.executable, spec.ros_args(params))
-        for spec in stack.nodes:
-            if spec.executable == "plant_sim":
-                plants.append(group.start_node(spec.label, spec.executable, spec.ros_args(params)))
+        if composed:
+            manifest = run_dir / "stack.yaml"
+            manifest.write_text(yaml.safe_dump({"nodes": [{"executable": spec.executable,
+                                                           "ros_args": spec.ros_args(params)}
+                                                          for spec in stack.nodes]}))
+            plants.append(group.start("composed", [sys.executable, "-m", "gpi_ros.compose", str(manifest)]))
+        else:
+            for spec in stack.nodes:  # controllers first, so the plants find them
+                if spec.executable != "plant_sim":
+                    group.start_node(spec.label, spec.executable, spec.ros_args(params))
+            for spec in stack.nodes:
+                if spec.executable == "plant_sim":
+                    plants.append(group.start_node(spec.label, spec.executable, spec.ros_args(params)))
         for event in stack.scenario.events:
             request = InjectDamage.Request(names=list(event.set), values=list(event.set.values()),
                                            reset_state=event.reset_state,

@@ -31,7 +31,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from gpi_ros.core.errors import ConfigError
-from gpi_ros.nodes.common import (LATCHED_QOS, STREAM_QOS, accepted, declare, declare_cost, declare_plant, rejected,
+from gpi_ros.nodes.common import (declare_stream_qos, LATCHED_QOS, accepted, declare, declare_cost, declare_plant, rejected,
                                   spin, to_time)
 from gpi_ros.core.validation import as_vector
 from gpi_ros_interfaces.msg import ForceCommand, PlantParams, PlantState
@@ -117,14 +117,15 @@ class PlantSimNode(Node):
         selected = declare(self, "controller", "", "initially selected controller (ForceCommand.source)")
         self.sim = PlantSimulator(plant, as_vector(x0, "x0", plant.n), rate, Q, R, selected=selected)
 
-        self.state_pub = self.create_publisher(PlantState, "state", STREAM_QOS)
+        qos = declare_stream_qos(self)
+        self.state_pub = self.create_publisher(PlantState, "state", qos)
         self.params_pub = self.create_publisher(PlantParams, "plant_params", LATCHED_QOS)
         self.clock_pub = self.create_publisher(Clock, "/clock", 10) if self.mode == "lockstep" and publish_clock \
             else None
         # simulation time twice a second of wall time: cheap progress for launchers and dashboards
         self.progress_pub = self.create_publisher(Clock, "progress", 10)
         self.create_timer(0.5, self._on_progress)
-        self.command_sub = self.create_subscription(ForceCommand, "command", self._on_command, STREAM_QOS)
+        self.command_sub = self.create_subscription(ForceCommand, "command", self._on_command, qos)
         self.create_service(InjectDamage, "inject_damage", self._on_inject_damage)
         self.create_service(ResetPlant, "reset", self._on_reset)
         self.create_service(SelectController, "select_controller", self._on_select)
@@ -153,46 +154,8 @@ class PlantSimNode(Node):
         self.progress_pub.publish(msg)
 
     def run(self, executor) -> None:
-        """The plant's loop: fixed-rate stepping (realtime) or stepping on commands (lockstep).
-
-        Both modes first wait until ``min_subscribers`` state subscribers and
-        ``min_controllers`` command publishers are matched, so the run starts connected.
-        Realtime: sample ``k`` is published at ``t_start + k dt`` of the monotonic clock; between
-        ticks the executor handles commands and service calls (it sleeps in the executor until
-        ``wake_margin`` before the tick, then polls, because the executor's wake-up overshoots).
-        A tick more than 10 periods late is not caught up: the schedule restarts from now
-        (counted in ``overruns``).
-        """
-        while rclpy.ok() and not self._ready():
-            executor.spin_once(timeout_sec=0.01)
-        if self.mode == "lockstep":
-            self._start()
-            while rclpy.ok() and not (self._finished and self.exit_when_done):
-                executor.spin_once(timeout_sec=0.002)
-                self._on_lockstep_watchdog()
-            return
-        dt = self.sim.dt
-        margin = min(self.wake_margin, 0.5 * dt)
-        self._start()
-        next_tick = time.monotonic() + dt
-        while rclpy.ok():
-            remaining = next_tick - time.monotonic()
-            if remaining > margin:
-                executor.spin_once(timeout_sec=remaining - margin)
-                continue
-            if remaining > 0:
-                executor.spin_once(timeout_sec=0.0)
-                continue
-            if self._finished:
-                if self.exit_when_done:
-                    return
-                next_tick += dt
-                continue
-            self._step()
-            next_tick += dt
-            if time.monotonic() - next_tick > 10 * dt:
-                self.overruns += 1
-                next_tick = time.monotonic() + dt
+        """This plant's loop (see :func:`run_plants`)."""
+        run_plants(executor, [self])
 
     def _on_lockstep_watchdog(self) -> None:
         """Lockstep: step without the command once ``lockstep_timeout`` s have passed since the last sample."""
@@ -322,6 +285,56 @@ class PlantSimNode(Node):
                     return rejected(f"lockstep_timeout: expected a positive number of seconds, got {p.value!r}")
                 self.timeout = p.value
         return accepted()
+
+
+def run_plants(executor, plants: list[PlantSimNode]) -> None:
+    """The plants' loop: fixed-rate stepping (realtime) or stepping on commands (lockstep).
+
+    Several plants may share one executor (composition): they step at the same ticks. First
+    every plant waits until ``min_subscribers`` state subscribers and ``min_controllers``
+    command publishers are matched, so the run starts connected.
+    Realtime: sample ``k`` is published at ``t_start + k dt`` of the monotonic clock; between
+    ticks the executor handles commands and service calls (it sleeps in the executor until
+    ``wake_margin`` before the tick, then polls, because the executor's wake-up overshoots).
+    A tick more than 10 periods late is not caught up: the schedule restarts from now
+    (counted in ``overruns``). The loop ends when every plant is done (``exit_when_done``).
+    """
+    while rclpy.ok() and not all(p._ready() for p in plants):
+        executor.spin_once(timeout_sec=0.01)
+    modes = {p.mode for p in plants}
+    if len(modes) > 1 or (len({p.sim.dt for p in plants}) > 1 and "realtime" in modes):
+        raise ConfigError("clock_mode", "plants sharing a process need the same clock mode and rate")
+    for plant in plants:
+        plant._start()
+
+    def done() -> bool:
+        return all(p._finished and p.exit_when_done for p in plants)
+
+    if plants[0].mode == "lockstep":
+        while rclpy.ok() and not done():
+            executor.spin_once(timeout_sec=0.002)
+            for plant in plants:
+                plant._on_lockstep_watchdog()
+        return
+    dt = plants[0].sim.dt
+    margin = min(plants[0].wake_margin, 0.5 * dt)
+    next_tick = time.monotonic() + dt
+    while rclpy.ok() and not done():
+        remaining = next_tick - time.monotonic()
+        if remaining > margin:
+            executor.spin_once(timeout_sec=remaining - margin)
+            continue
+        if remaining > 0:
+            executor.spin_once(timeout_sec=0.0)
+            continue
+        for plant in plants:
+            if not plant._finished:
+                plant._step()
+        next_tick += dt
+        if time.monotonic() - next_tick > 10 * dt:
+            for plant in plants:
+                plant.overruns += 1
+            next_tick = time.monotonic() + dt
 
 
 def main(args=None) -> int:

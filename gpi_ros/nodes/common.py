@@ -37,8 +37,25 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=R
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 
-_TYPES = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER, float: Parameter.Type.DOUBLE,
-          str: Parameter.Type.STRING}
+RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
+
+
+def declare_stream_qos(node: Node) -> QoSProfile:
+    """QoS of the state and command streams from the parameters ``qos.reliability`` and ``qos.depth``.
+
+    ``reliable`` (default) never drops a sample a subscriber has room for; ``best_effort``
+    skips retransmission (lower latency under load, may drop). A best-effort publisher is not
+    matched by reliable subscribers: give every node of a stack the same setting.
+    """
+    reliability = declare(node, "qos.reliability", "reliable", "state/command streams: reliable or best_effort",
+                          read_only=True)
+    depth = declare(node, "qos.depth", STREAM_QOS.depth, "state/command streams: history depth", read_only=True)
+    if reliability not in RELIABILITY:
+        raise ConfigError("qos.reliability", f"expected one of {', '.join(RELIABILITY)}, got {reliability!r}")
+    if not isinstance(depth, int) or depth < 1:
+        raise ConfigError("qos.depth", f"expected an integer >= 1, got {depth!r}")
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=RELIABILITY[reliability],
+                      durability=DurabilityPolicy.VOLATILE)
 
 
 def declare(node: Node, name: str, default: Any, description: str, read_only: bool = False) -> Any:

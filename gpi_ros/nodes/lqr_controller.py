@@ -16,7 +16,7 @@ from rclpy.node import Node
 
 from gpi_ros.core.controllers import LinearFeedback
 from gpi_ros.core.lqr import lqr
-from gpi_ros.nodes.common import STREAM_QOS, declare, declare_cost, declare_plant, flat_matrix, from_time, spin
+from gpi_ros.nodes.common import declare_stream_qos, declare, declare_cost, declare_plant, flat_matrix, from_time, spin
 from gpi_ros.core.errors import ConfigError
 from gpi_ros_interfaces.msg import ForceCommand, PlantState
 
@@ -42,8 +42,9 @@ class LqrControllerNode(Node):
             raise ConfigError("K", f"expected {plant.m * plant.n} values (m x n row-major), got {len(K)}")
         self.controller = LinearFeedback(gain)
         self.n, self.m = plant.n, plant.m
-        self.command_pub = self.create_publisher(ForceCommand, "command", STREAM_QOS)
-        self.create_subscription(PlantState, "state", self._on_state, STREAM_QOS)
+        qos = declare_stream_qos(self)
+        self.command_pub = self.create_publisher(ForceCommand, "command", qos)
+        self.create_subscription(PlantState, "state", self._on_state, qos)
         self._cmd = ForceCommand()
         self._cmd.source = self.name
         self.bad_messages = 0

@@ -2,25 +2,36 @@
 
 Usage::
 
-    recorder [TOPIC ...] [--all] -o DIR [--duration S] [--ros-args ...]
+    recorder [TOPIC ...] [--all] [--gate TOPIC ...] -o DIR [--duration S] [--ros-args ...]
 
 Every subscription is generic (``raw=True``): the CDR bytes are written unchanged
-by :class:`gpi_ros.bag.BagWriter`, with the message's receive time (rmw reception
-stamp, ns) as log time. Types are discovered from the ROS graph, which is polled
-every ``--poll`` s, so topics named on the command line may appear later, and
-``--all`` picks up every topic that ever appears (except ``/rosout`` and
-``/parameter_events`` unless named).
+by :class:`gpi_ros.bag.BagWriter`, with the rmw reception time of each message
+(wall clock, ns) as its log time. Types are discovered from the ROS graph, polled
+every ``--poll`` s, so named topics may appear later, and ``--all`` picks up every
+topic that ever appears (except ``/rosout`` and ``/parameter_events`` unless named).
 
-QoS, chosen per topic from what its publishers offer when it is first seen:
-reliable when every publisher is reliable (else best effort), transient local
-when every publisher is transient local (latched topics such as ``plant_params``:
-the last message is delivered on subscription), volatile otherwise; history
-KEEP_LAST with ``--depth`` (default 1000, one second of a 1 kHz stream), so a
-reliable 1 kHz stream is recorded whole while the recorder catches up.
+QoS per topic, from what its publishers offer when it is first seen: reliable
+unless a publisher is best effort, transient local when every publisher is
+(latched topics such as ``plant_params``: the last message is delivered on
+subscription), volatile otherwise; KEEP_LAST with ``--depth`` (default 1000, one
+second of a 1 kHz stream) so a reliable 1 kHz stream is recorded whole while the
+recorder catches up. A topic seen with subscribers only is subscribed at once
+(reliable, volatile), so DDS matches its publishers the moment they appear; the
+QoS is adapted when they turn out best effort, or latched before anything arrived.
 
-SIGINT/SIGTERM (rclpy turns both into a shutdown) or the end of ``--duration``
-stop it; the bag is then finalized (MCAP summary, metadata.yaml with the per-topic
-counts in ``custom_data``) and the counts are printed.
+``--gate TOPIC`` records TOPIC but subscribes to it only once every other named
+topic is recording from its publishers (or after ``--gate-timeout``, default
+10 s, with a warning naming the topics still without one). A lockstep plant started with
+``min_subscribers`` counting the recorder waits for that subscription to its
+``state``, so its first commands and learner status are recorded too.
+
+SIGINT/SIGTERM or the end of ``--duration`` stop it. The recorder handles both
+signals itself (rclpy's handlers would shut the context down at once and drop
+what is still queued): it first takes, for at most ``--drain`` s, the messages
+received before the signal that are still in the subscription queues (a second
+signal ends that at once), then finalizes the bag (MCAP summary, metadata.yaml with
+the per-topic counts also in ``custom_data``) and prints the counts, last as one
+``counts: {json}`` line.
 """
 
 from __future__ import annotations
@@ -29,21 +40,24 @@ import argparse
 import functools
 import importlib
 import json
+import math
 import os
+import signal
 import sys
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.task import Future
+from rclpy.signals import SignalHandlerOptions
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.utilities import remove_ros_args
 
 from gpi_ros.bag import BagError, BagWriter, qos_record
+from gpi_ros.nodes.common import EXECUTORS, make_executor
 
 #: Topics ``--all`` leaves out unless they are named explicitly.
 EXCLUDED_TOPICS = ("/rosout", "/parameter_events")
@@ -75,34 +89,81 @@ def message_class(msgtype: str) -> type:
 
 
 class RecorderNode(Node):
-    """Subscribes to the selected topics as they appear and writes every message to a bag."""
+    """Subscribes to the selected topics as they appear and writes every message to a bag.
+
+    ``gates`` are topics subscribed only once every other named topic is recording
+    from all its publishers (see :meth:`ready`), or after ``gate_timeout`` s (0: never
+    give up): a lockstep plant that waits for the recorder's subscription to its
+    ``state`` then starts only when the commands and the learner status are recorded
+    too, so no first message is lost.
+    """
 
     def __init__(self, writer: BagWriter, topics: Sequence[str] = (), record_all: bool = False,
-                 poll_period: float = 0.1, depth: int = DEFAULT_DEPTH) -> None:
+                 poll_period: float = 0.1, depth: int = DEFAULT_DEPTH, gates: Sequence[str] = (),
+                 gate_timeout: float = 10.0) -> None:
         super().__init__("recorder")
         self.writer = writer
         self.record_all = record_all
         self.depth = depth
-        self.wanted = {self.resolve_topic_name(t) for t in topics}
+        self.gates = {self.resolve_topic_name(t) for t in gates}
+        self.wanted = {self.resolve_topic_name(t) for t in topics} | self.gates
         self.subscriptions_by_topic: dict[str, object] = {}
         self._skipped: set[str] = set()
         self._provisional: set[str] = set()
         self._types: dict[str, tuple[str, type]] = {}
+        self._ready_polls = 0
+        self._taken = 0
+        self._cutoff_ns = 2**63 - 1  # no cut-off until a stop is requested
+        self.gate_timeout = gate_timeout
+        self._gate_deadline = time.monotonic() + gate_timeout
         self._poll_timer = self.create_timer(poll_period, self.poll_graph)
         self.poll_graph()
 
     def poll_graph(self) -> None:
-        """Subscribe to every selected topic that is now in the graph."""
-        for topic, types in self.get_topic_names_and_types():
+        """Subscribe to every selected topic that is now in the graph (gates last)."""
+        graph = self.get_topic_names_and_types()
+        for topic, types in graph:
             if topic in self._skipped or not self._selected(topic):
                 continue
             if topic in self.subscriptions_by_topic:
                 if topic in self._provisional:
                     self._check_provisional(topic)
                 continue
+            if topic in self.gates:
+                continue
             if len(types) > 1:
                 self.get_logger().warning(f"{topic}: several types {types}; recording {types[0]}")
             self._subscribe(topic, types[0], self.get_publishers_info_by_topic(topic))
+        pending_gates = self.gates - set(self.subscriptions_by_topic) - self._skipped
+        if pending_gates:
+            # two consecutive ready polls: the publishers' side of the matching has a poll period to follow
+            self._ready_polls = self._ready_polls + 1 if self.ready() else 0
+            timed_out = self.gate_timeout > 0 and time.monotonic() > self._gate_deadline
+            if self._ready_polls >= 2 or timed_out:
+                for topic, types in graph:
+                    if topic in pending_gates:
+                        if self._ready_polls < 2:
+                            self.get_logger().warning(
+                                f"{topic}: opening the gate after {self.gate_timeout:g} s although "
+                                f"{', '.join(self.not_ready())} are not recording from a publisher yet")
+                        self._subscribe(topic, types[0], self.get_publishers_info_by_topic(topic))
+
+    def ready(self) -> bool:
+        """True when every named non-gate topic is recording from at least one publisher and from all it sees.
+
+        In ``--all`` mode the other topics recorded so far must be matched likewise.
+        """
+        return not self.not_ready()
+
+    def not_ready(self) -> list[str]:
+        """The non-gate topics that keep the gates closed (see :meth:`ready`)."""
+        waiting = []
+        for topic in sorted((self.wanted | set(self.subscriptions_by_topic)) - self.gates - self._skipped):
+            sub = self.subscriptions_by_topic.get(topic)
+            needed = self.count_publishers(topic)
+            if sub is None or sub.get_publisher_count() < (max(1, needed) if topic in self.wanted else needed):
+                waiting.append(topic)
+        return waiting
 
     def _selected(self, topic: str) -> bool:
         return topic in self.wanted or (self.record_all and topic not in EXCLUDED_TOPICS)
@@ -152,11 +213,29 @@ class RecorderNode(Node):
                                f"{qos.durability.name.lower()} depth {qos.depth}{note}")
 
     def _on_message(self, connection, data: bytes, info) -> None:
-        self.writer.write_connection(connection, info["received_timestamp"], data)
+        self._taken += 1
+        stamp = info["received_timestamp"] or time.time_ns()
+        if stamp <= self._cutoff_ns:
+            self.writer.write_connection(connection, stamp, data)
 
-    def all_found(self) -> bool:
-        """True once every explicitly named topic is being recorded."""
-        return self.wanted <= set(self.subscriptions_by_topic)
+    def drain(self, executor, cutoff_ns: int, timeout: float, abort: Callable[[], bool]) -> None:
+        """Write what had arrived before ``cutoff_ns`` and is still queued; later messages are dropped.
+
+        Stops when nothing was taken for 10 ms, after ``timeout`` s, or when ``abort()``.
+        """
+        self._poll_timer.cancel()
+        self._cutoff_ns = cutoff_ns
+        deadline = time.monotonic() + timeout
+        idle_since = time.monotonic()
+        taken = self._taken
+        while time.monotonic() < deadline and not abort() and time.monotonic() - idle_since < 0.01:
+            executor.spin_once(timeout_sec=0.002)
+            if self._taken != taken:
+                taken, idle_since = self._taken, time.monotonic()
+
+    def missing(self) -> list[str]:
+        """Named topics that were never recorded (not in the graph, or their type was unusable)."""
+        return sorted(self.wanted - set(self.subscriptions_by_topic))
 
 
 def _offered(publisher: TopicEndpointInfo):
@@ -168,18 +247,48 @@ def _offered(publisher: TopicEndpointInfo):
 
 def build_parser() -> argparse.ArgumentParser:
     """Arguments of ``recorder`` (ROS arguments are removed before parsing)."""
-    parser = argparse.ArgumentParser(prog="recorder", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="recorder", description="Record ROS 2 topics into a rosbag2 folder "
+                                     "(metadata.yaml + MCAP with the message definitions embedded).")
     parser.add_argument("topics", nargs="*", metavar="TOPIC",
                         help="topics to record (relative names resolve in the node namespace); "
                              "they may appear later")
     parser.add_argument("--all", "-a", action="store_true", dest="record_all",
                         help="record every topic that appears (except /rosout and /parameter_events unless named)")
-    parser.add_argument("-o", "--output", required=True, help="bag folder to create (must not exist)")
-    parser.add_argument("--duration", "-d", type=float, default=0.0,
+    parser.add_argument("-o", "--output", required=True, metavar="DIR", help="bag folder to create (must not exist)")
+    parser.add_argument("--duration", "-d", type=float, default=0.0, metavar="S",
                         help="stop after this many wall-clock seconds (0 = until SIGINT/SIGTERM)")
+    parser.add_argument("--gate", action="append", default=[], metavar="TOPIC",
+                        help="record TOPIC (e.g. the state a lockstep plant counts subscribers on) but subscribe to it "
+                             "only once every other named topic is recording from its publishers (repeatable)")
+    parser.add_argument("--gate-timeout", type=float, default=10.0, metavar="S",
+                        help="subscribe to the gated topics after S seconds even if a named topic has no publisher "
+                             "(0 = wait forever)")
     parser.add_argument("--depth", type=int, default=DEFAULT_DEPTH, help="subscription history depth")
     parser.add_argument("--poll", type=float, default=0.1, help="graph polling period (s)")
+    parser.add_argument("--drain", type=float, default=0.5, metavar="S",
+                        help="on SIGINT/SIGTERM, keep taking the messages received before the signal for at most "
+                             "S seconds (a second signal stops at once)")
+    parser.add_argument("--executor", choices=EXECUTORS, default=os.environ.get("GPI_ROS_EXECUTOR", "events"),
+                        help="rclpy executor (events: rclpy.experimental.EventsExecutor)")
     return parser
+
+
+class StopRequest:
+    """SIGINT/SIGTERM handler: the first signal asks for a stop (the queues are drained first), a second one
+    for an immediate one. ``time_ns`` is the wall-clock time the first signal was handled."""
+
+    def __init__(self) -> None:
+        self.signals = 0
+        self.time_ns = 0
+
+    def __call__(self, signum, frame) -> None:
+        self.signals += 1
+        self.time_ns = self.time_ns or time.time_ns()
+
+    def install(self) -> None:
+        """Handle SIGINT and SIGTERM in Python (rclpy's own handlers are not installed)."""
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -187,40 +296,47 @@ def main(argv: Sequence[str] | None = None) -> int:
     full = ["recorder", *(sys.argv[1:] if argv is None else argv)]
     parser = build_parser()
     args = parser.parse_args(remove_ros_args(full)[1:])
-    if not args.topics and not args.record_all:
+    if not args.topics and not args.record_all and not args.gate:
         parser.error("name at least one TOPIC or give --all")
-    if args.depth < 1 or args.poll <= 0 or args.duration < 0:
-        parser.error("--depth must be >= 1, --poll > 0 and --duration >= 0")
+    if args.depth < 1 or args.poll <= 0 or args.duration < 0 or args.gate_timeout < 0 or args.drain < 0:
+        parser.error("--depth must be >= 1, --poll > 0, and --duration, --gate-timeout, --drain >= 0")
     try:
         writer = BagWriter(Path(args.output))
     except BagError as exc:
         print(f"recorder: error: {exc}", file=sys.stderr)
         return 2
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    rclpy.init(args=full)
+    stop = StopRequest()
+    stop.install()
+    rclpy.init(args=full, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    missing: list[str] = []
     started = time.monotonic()
+    end = started + args.duration if args.duration > 0 else math.inf
     try:
-        node = RecorderNode(writer, args.topics, args.record_all, args.poll, args.depth)
-        executor = SingleThreadedExecutor()
+        executor = make_executor(args.executor)
+        node = RecorderNode(writer, args.topics, args.record_all, args.poll, args.depth, args.gate,
+                            args.gate_timeout)
         executor.add_node(node)
-        done = Future()
-        if args.duration > 0:
-            node.create_timer(args.duration, lambda: done.set_result(True))
-        executor.spin_until_future_complete(done)
+        while rclpy.ok() and not stop.signals and time.monotonic() < end:
+            executor.spin_once(timeout_sec=min(0.1, max(0.0, end - time.monotonic())))
+        if rclpy.ok():
+            node.drain(executor, stop.time_ns or time.time_ns(), args.drain, lambda: stop.signals > 1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         counts = writer.close()
         elapsed = time.monotonic() - started
         if node is not None:
+            missing = node.missing()
             node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        rclpy.try_shutdown()
     total = sum(counts.values())
     print(f"recorder: wrote {writer.path} ({total} messages in {elapsed:.1f} s)")
     for topic, count in sorted(counts.items()):
         print(f"  {count:>9d}  {topic}")
+    for topic in missing:
+        print(f"  {'-':>9}  {topic} (never recorded)")
     print("counts: " + json.dumps(counts, sort_keys=True), flush=True)
     return 0
 

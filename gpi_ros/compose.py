@@ -1,0 +1,70 @@
+"""Composition: several nodes of a stack in one process, on one executor.
+
+``python -m gpi_ros.compose STACK.yaml [--executor events|single]`` runs every node listed in
+the stack file that :mod:`gpi_ros.launcher` writes (``--composed``): no inter-process hop
+between a plant and its controller, one Python interpreter for the whole stack. The plants
+share one fixed-rate loop (:func:`plant_sim.plant_node.run_plants`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+import rclpy
+import yaml
+from rclpy.executors import ExternalShutdownException
+
+from gpi_ros.core.errors import ConfigError
+from gpi_ros.nodes.common import EXECUTORS, make_executor
+
+NODE_CLASSES = {
+    "plant_sim": ("plant_sim.plant_node", "PlantSimNode"),
+    "gpi_controller": ("gpi_ros.nodes.gpi_controller", "GpiControllerNode"),
+    "lqr_controller": ("gpi_ros.nodes.lqr_controller", "LqrControllerNode"),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: build every node of the stack file and spin them together."""
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    parser = argparse.ArgumentParser(prog="gpi_ros.compose", description=__doc__.splitlines()[0])
+    parser.add_argument("stack", help="stack file written by gpi-ros launch --composed")
+    parser.add_argument("--executor", choices=EXECUTORS, default=os.environ.get("GPI_ROS_EXECUTOR", "events"))
+    args = parser.parse_args(argv)
+    spec = yaml.safe_load(Path(args.stack).read_text())
+    import importlib
+
+    from plant_sim.plant_node import run_plants
+
+    rclpy.init()
+    nodes = []
+    try:
+        executor = make_executor(args.executor)
+        for entry in spec["nodes"]:
+            module, cls = NODE_CLASSES[entry["executable"]]
+            node_class = getattr(importlib.import_module(module), cls)
+            nodes.append(node_class(cli_args=["--ros-args", *entry["ros_args"]]))
+            executor.add_node(nodes[-1])
+        plants = [n for n in nodes if hasattr(n, "run")]
+        if plants:
+            run_plants(executor, plants)
+        else:
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
