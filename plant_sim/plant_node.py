@@ -28,16 +28,17 @@ import numpy as np
 import rclpy
 
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 from gpi_ros.core.errors import ConfigError
-from gpi_ros.nodes.common import (declare_stream_qos, LATCHED_QOS, accepted, declare, declare_cost, declare_plant, rejected,
+from gpi_ros.nodes.common import (flat_matrix, declare_stream_qos, LATCHED_QOS, accepted, declare, declare_cost, declare_plant, rejected,
                                   spin, to_time)
-from gpi_ros.core.validation import as_vector
+from gpi_ros.core.validation import as_vector, positive
 from gpi_ros_interfaces.msg import ForceCommand, PlantParams, PlantState
 from gpi_ros_interfaces.srv import InjectDamage, ResetPlant, SelectController
 
-from .simulator import PlantSimulator, Sample
+from .simulator import PlantSimulator, Sample, damping_gain
 
 CLOCK_MODES = ("realtime", "lockstep")
 
@@ -115,7 +116,22 @@ class PlantSimNode(Node):
                                 read_only=True)
         x0 = declare(self, "x0", [0.1] + [0.0] * (plant.n - 1), "initial and default reset state", read_only=True)
         selected = declare(self, "controller", "", "initially selected controller (ForceCommand.source)")
-        self.sim = PlantSimulator(plant, as_vector(x0, "x0", plant.n), rate, Q, R, selected=selected)
+        failsafe_timeout = declare(self, "failsafe.timeout", 0.1, "wall seconds without a command from the selected "
+                                   "controller after which the plant applies its damping law; 0 = never",
+                                   read_only=True)
+        damping = declare(self, "failsafe.damping", 4.0, "mass_spring: fail-safe force -c * velocity on each "
+                          "actuated mass (eq. 36: c = 4)", read_only=True)
+        gain = declare(self, "failsafe.gain", Parameter.Type.DOUBLE_ARRAY, "fail-safe gain K_fs (m*n row-major, "
+                       "u = -K_fs x); default from failsafe.damping (mass_spring) or zero", read_only=True)
+        u_max = declare(self, "u_max", Parameter.Type.DOUBLE_ARRAY, "actuator limits |u_i| <= u_max[i] (one value "
+                        "for all inputs, or m values); default: none", read_only=True)
+        positive(failsafe_timeout, "failsafe.timeout", allow_zero=True)
+        self.sim = PlantSimulator(plant, as_vector(x0, "x0", plant.n), rate, Q, R, selected=selected,
+                                  failsafe_gain=(flat_matrix(gain, "failsafe.gain", plant.m, plant.n) if gain
+                                                 else damping_gain(plant, positive(damping, "failsafe.damping",
+                                                                                   allow_zero=True))),
+                                  failsafe_timeout=failsafe_timeout,
+                                  u_max=as_vector(u_max, "u_max") if u_max else None)
 
         qos = declare_stream_qos(self)
         self.state_pub = self.create_publisher(PlantState, "state", qos)
@@ -146,6 +162,7 @@ class PlantSimNode(Node):
     # ------------------------------------------------------------- stepping
     def _start(self) -> None:
         self._started = True
+        self.sim.mark_started(time.time())
         self._publish(self.sim.initial_sample())
 
     def _on_progress(self) -> None:
@@ -267,7 +284,7 @@ class PlantSimNode(Node):
             response.ok, response.previous = False, self.sim.selected
             response.message = f"unknown controller {request.name!r}; known: {', '.join(sorted(known))}"
             return response
-        previous = self.sim.select(request.name)
+        previous = self.sim.select(request.name, time.time())
         response.ok, response.previous = True, previous
         response.message = f"selected {request.name or '(none)'} from the next period (was {previous or '(none)'})"
         self.get_logger().info(response.message)
@@ -279,7 +296,7 @@ class PlantSimNode(Node):
     def _on_set_parameters(self, params):
         for p in params:
             if p.name == "controller":
-                self.sim.select(str(p.value))
+                self.sim.select(str(p.value), time.time())
             elif p.name == "lockstep_timeout":
                 if not (isinstance(p.value, float) and p.value > 0):
                     return rejected(f"lockstep_timeout: expected a positive number of seconds, got {p.value!r}")

@@ -93,6 +93,9 @@ class PlantSimulator:
     Q: np.ndarray
     R: np.ndarray
     selected: str = ""
+    failsafe_gain: np.ndarray | None = None
+    failsafe_timeout: float = 0.0
+    u_max: np.ndarray | None = None
     nominal: Plant = field(init=False)
     seq: int = field(init=False, default=0)
     x: np.ndarray = field(init=False)
@@ -109,7 +112,15 @@ class PlantSimulator:
         self._u_held = np.zeros(self.plant.m)
         self._published_at: float = math.nan
         self._switched = False
-        self._flags_next = 0
+        self.failsafe_gain = (np.zeros((self.plant.m, self.plant.n)) if self.failsafe_gain is None
+                              else np.asarray(self.failsafe_gain, float).reshape(self.plant.m, self.plant.n))
+        if self.u_max is not None:
+            self.u_max = np.broadcast_to(np.asarray(self.u_max, float), (self.plant.m,)).copy()
+            if np.any(self.u_max <= 0) or not np.all(np.isfinite(self.u_max)):
+                raise ConfigError("u_max", f"expected positive finite limits, got {self.u_max.tolist()}")
+        self.failsafe_active = False
+        self.failsafe_since = math.nan
+        self._selected_at = -math.inf  # wall time of the last selection (set by start/select)
 
     # ------------------------------------------------------------- queries
     @property
@@ -144,16 +155,26 @@ class PlantSimulator:
             self._latest[source] = Command(source, int(state_seq), u, received)
         return source == self.selected and state_seq == self.seq
 
+    def mark_started(self, wall_time: float) -> None:
+        """The run starts now: the selected controller's fail-safe timeout counts from here."""
+        self._selected_at = wall_time
+
     def mark_published(self, wall_time: float) -> None:
         """Record when the current sample was published (for latency)."""
         self._published_at = wall_time
 
-    def select(self, name: str) -> str:
-        """Select the controller whose commands drive the plant from the next period; returns the previous."""
+    def select(self, name: str, now: float | None = None) -> str:
+        """Select the controller whose commands drive the plant from the next period; returns the previous.
+
+        Selecting (even the same name) leaves the fail-safe; the fail-safe timeout of the
+        selected controller counts from ``now`` (wall time) if it has not sent anything since.
+        """
         previous = self.selected
-        if name != previous:
-            self.selected = name
+        if name != previous or self.failsafe_active:
             self._switched = True
+        self.selected = name
+        self.failsafe_active = False
+        self._selected_at = now if now is not None else -math.inf
         return previous
 
     # --------------------------------------------------------------- events
@@ -190,7 +211,9 @@ class PlantSimulator:
     def step(self, now: float) -> tuple[Sample, bool]:
         """Advance one period with the selected command held; returns ``(sample, parameters_changed)``.
 
-        ``now`` is the wall-clock time of the step (s), for the latency record.
+        ``now`` is the wall-clock time of the step (s): for the latency record and the
+        fail-safe timeout. In fail-safe the plant applies ``u = -K_fs x`` (the damping law)
+        until a controller is selected again; every applied force is clipped to ``u_max``.
         """
         cmd = self.awaited_command()
         flags = 0
@@ -209,6 +232,21 @@ class PlantSimulator:
                 self._u_held = held.u  # hold the latest command of the selected source
             elif not self.selected:
                 self._u_held = np.zeros(self.plant.m)
+        if cmd is None and not self.failsafe_active and self.failsafe_timeout > 0 and self.selected:
+            last = self._latest.get(self.selected)
+            silent_since = self._selected_at if last is None else max(last.received, self._selected_at)
+            if now - silent_since > self.failsafe_timeout:
+                self.failsafe_active = True
+                self.failsafe_since = now
+        if self.failsafe_active:
+            self._u_held = -self.failsafe_gain @ self.x
+            source = SOURCE_FAILSAFE
+            flags |= FLAG_FAILSAFE
+        if self.u_max is not None:
+            clipped = np.clip(self._u_held, -self.u_max, self.u_max)
+            if np.any(clipped != self._u_held):
+                flags |= FLAG_SATURATED
+            self._u_held = clipped
         if self._switched:
             flags |= FLAG_SWITCHED
             self._switched = False
@@ -253,3 +291,14 @@ def _same_model(a: Plant, b: Plant) -> bool:
     if la is None or lb is None:
         return a.parameters == b.parameters
     return bool(np.array_equal(la[0], lb[0]) and np.array_equal(la[1], lb[1]))
+
+
+def damping_gain(plant: Plant, c: float) -> np.ndarray:
+    """Fail-safe gain: ``-c`` times the velocity of each actuated mass (mass_spring; eq. 36 has c = 4).
+
+    Zero for plants without named masses (give ``failsafe.gain`` explicitly there).
+    """
+    K = np.zeros((plant.m, plant.n))
+    for col, mass in enumerate(getattr(plant, "actuated", ())):
+        K[col, 2 * (mass - 1) + 1] = c
+    return K
