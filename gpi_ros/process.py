@@ -71,6 +71,24 @@ class ManagedProcess:
         return self.log_path.read_text(errors="replace") if self.log_path and self.log_path.exists() else ""
 
 
+def clean_shared_memory(timeout: float = 20.0) -> str:
+    """Remove Fast DDS shared-memory segments and ports no live process uses (``fastdds shm clean``).
+
+    Processes killed with SIGKILL cannot unlink their segments in /dev/shm; segments still in use
+    by running processes (other runs included) are left alone. Returns the tool's output
+    ("" when the tool is not installed).
+    """
+    tool = Path(sys.prefix) / "tools" / "fastdds" / "fastdds.py"
+    if not tool.exists():
+        return ""
+    try:
+        done = subprocess.run([sys.executable, str(tool), "shm", "clean"], capture_output=True, text=True,
+                              timeout=timeout, env=ros_environment())
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"fastdds shm clean failed: {exc}"
+    return (done.stdout + done.stderr).strip()
+
+
 class ProcessGroup:
     """A set of node processes started together and always stopped together.
 
@@ -134,7 +152,10 @@ class ProcessGroup:
             deadline = time.monotonic() + grace
             while time.monotonic() < deadline and any(p.running() for p in alive):
                 time.sleep(0.02)
-        return {p.name: p.popen.wait() for p in self.processes}
+        codes = {p.name: p.popen.wait() for p in self.processes}
+        if any(code == -signal.SIGKILL for code in codes.values()):
+            clean_shared_memory()  # a killed process leaves its Fast DDS segments behind
+        return codes
 
     def logs(self) -> str:
         """Every process's log, headed by its name."""
