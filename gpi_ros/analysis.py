@@ -37,7 +37,7 @@ from typing import Sequence
 
 import numpy as np
 
-from gpi_ros.bag import BagError, BagInfo, bag_info, read_bag
+from gpi_ros.bag import BagInfo, bag_info, read_bag
 from gpi_ros.core.basis import QuadraticBasis
 from gpi_ros.core.errors import GpiRosError
 from gpi_ros.core.events import EVENT_KINDS, LearnerEvent
@@ -144,7 +144,8 @@ def _plant_run(bag: Path, ns: str, states: list, statuses: list, params: list, c
     flags = np.array([m.flags for m in states], dtype=np.int64)
     on_time = np.array([m.command_on_time for m in states], bool)
     latency = np.array([m.command_latency for m in states], float)
-    applied = Counter(m.controller for m in states)
+    # sample 0 carries no applied force (nobody has answered yet): not counted as "(none)"
+    applied = Counter(m.controller for m in states if m.seq > 0 or len(states) == 1)
     n, m = X.shape[1], U.shape[1]
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     gaps = int(seq[-1] - seq[0] + 1 - len(seq))
@@ -350,8 +351,8 @@ def _table_rows(summary: dict) -> tuple[tuple[list[str], list[list[str]]], tuple
 
 def _plain(heads: list[str], rows: list[list[str]]) -> str:
     widths = [max(len(r[i]) for r in [heads] + rows) for i in range(len(heads))]
-    lines = ["  ".join(h.ljust(w) for h, w in zip(heads, widths)), "  ".join("-" * w for w in widths)]
-    return "\n".join(lines + ["  ".join(v.ljust(w) for v, w in zip(r, widths)) for r in rows])
+    lines = [heads] + [["-" * w for w in widths]] + rows
+    return "\n".join("  ".join(v.ljust(w) for v, w in zip(r, widths)).rstrip() for r in lines)
 
 
 def _markdown(heads: list[str], rows: list[list[str]]) -> str:
@@ -395,9 +396,10 @@ def _seconds(stamp) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     """Arguments of ``gpi-ros analyze``."""
-    parser = argparse.ArgumentParser(prog="gpi-ros analyze", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="gpi-ros analyze", description="Figures of merit (J per phase, gain error, "
+                                     "detection delay, stability, latency) and figures of recorded runs.")
     parser.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 folders (MCAP or sqlite3)")
-    parser.add_argument("--out", "-o", required=True, help="output directory")
+    parser.add_argument("--out", "-o", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
     return parser
 
@@ -407,7 +409,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         summary = analyze([Path(b) for b in args.bags], Path(args.out))
-    except (GpiRosError, BagError) as exc:
+    except GpiRosError as exc:  # BagError and AnalysisError included
         print(f"gpi-ros analyze: error: {exc}", file=sys.stderr)
         return 2
     if not args.quiet:

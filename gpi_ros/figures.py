@@ -173,7 +173,7 @@ def plot_latency(latencies: dict[str, np.ndarray], path: Path, period: float | N
         return None
     lo, hi = min(float(v.min()) for v in values), max(float(v.max()) for v in values)
     bins = np.geomspace(lo / 1.05, hi * 1.05, 80) if hi > lo else np.array([lo / 1.1, hi * 1.1])
-    fig, ax = plt.subplots(figsize=(10, 4.5))
+    fig, ax = plt.subplots(figsize=(10, 4.5 + 0.2 * len(finite)))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, (name, v) in enumerate(finite.items()):
         color = colors[i % len(colors)]
@@ -194,8 +194,8 @@ def plot_latency(latencies: dict[str, np.ndarray], path: Path, period: float | N
     ax.set_ylabel("samples")
     ax.set_title("Closed-loop latency (dashed: p50, dash-dot: p99)")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1, frameon=False)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path

@@ -265,6 +265,17 @@ class GpiLearner(WindowedLearner):
         """True once a window has been fitted since the last (re)start."""
         return self._value_of is not None
 
+    def resume(self, weights: np.ndarray) -> None:
+        """Act with previously learned ``weights`` (e.g. saved before a controller restart).
+
+        They are only a policy here, not a value estimate of the current data: change
+        detection resumes after the next fitted window, and a restart still returns to ``W0``.
+        """
+        self.weights = as_vector(weights, "weights", self.L)
+        self._value_of = None
+        self._detector.reset()
+        self._set_gain()
+
     def notify_state_reset(self, t: float) -> list[LearnerEvent]:
         """The plant state was reset at ``t``: a jump is not dynamics, so drop the open window."""
         return [self.interrupt(t, "plant state reset: window dropped")]

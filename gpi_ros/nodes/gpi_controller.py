@@ -17,7 +17,9 @@ pauses (drops its window) while another controller's force is applied.
 
 from __future__ import annotations
 
+import json
 import math
+import os
 
 import numpy as np
 from rclpy.node import Node
@@ -107,6 +109,14 @@ class GpiControllerNode(Node):
                                    "drop the learning window when the plant reports a state reset (a jump is "
                                    "not dynamics)")
         self.learner = self._make_learner(self.options)
+        self.weights_file = declare(self, "weights_file", "", "gpi: file (JSON) the weights are saved to after every "
+                                    "accepted update; '' = none", read_only=True)
+        self.resume = declare(self, "resume", False, "gpi: start from the weights in weights_file (if it exists) "
+                              "instead of W0; restarts still go back to W0", read_only=True)
+        if self.resume and self.weights_file and os.path.exists(self.weights_file):
+            saved = load_weights(self.weights_file)
+            self.learner.resume(saved)
+            self.get_logger().info(f"resumed from {self.weights_file}: K = {np.round(self.learner.gain, 4).tolist()}")
 
         qos = declare_stream_qos(self)
         self.command_pub = self.create_publisher(ForceCommand, "command", qos)
@@ -160,6 +170,8 @@ class GpiControllerNode(Node):
         self.command_pub.publish(cmd)
         for event in events:  # after the command: diagnostics never delay control
             self._publish_status(msg, event.kind, event)
+            if event.kind == "update" and self.weights_file and self.learner_type == "gpi":
+                save_weights(self.weights_file, event)
         if t >= self._next_status:
             self._next_status = t + self.status_period
             self._publish_status(msg, GpiStatus.EVENT_STATUS, None)
@@ -218,6 +230,24 @@ class GpiControllerNode(Node):
             if p.name == "status_period":
                 self.status_period = p.value
         return accepted()
+
+
+def save_weights(path: str, event: LearnerEvent) -> None:
+    """Write the weights of an update atomically (a crash never leaves a half-written file)."""
+    tmp = f"{path}.tmp"
+    with open(tmp, "w") as out:
+        json.dump({"t": event.t, "iteration": event.iteration, "weights": event.weights.tolist(),
+                   "gain": None if event.gain is None else event.gain.tolist()}, out)
+    os.replace(tmp, path)
+
+
+def load_weights(path: str) -> np.ndarray:
+    """Weights saved by :func:`save_weights`; raises ConfigError if the file is not such a file."""
+    try:
+        with open(path) as source:
+            return np.asarray(json.load(source)["weights"], float)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError("weights_file", f"cannot read saved weights from {path}: {exc}") from None
 
 
 def main(args=None) -> int:

@@ -100,11 +100,12 @@ class RecorderNode(Node):
 
     def __init__(self, writer: BagWriter, topics: Sequence[str] = (), record_all: bool = False,
                  poll_period: float = 0.1, depth: int = DEFAULT_DEPTH, gates: Sequence[str] = (),
-                 gate_timeout: float = 10.0) -> None:
+                 gate_timeout: float = 10.0, message_info: bool = True) -> None:
         super().__init__("recorder")
         self.writer = writer
         self.record_all = record_all
         self.depth = depth
+        self.message_info = message_info
         self.gates = {self.resolve_topic_name(t) for t in gates}
         self.wanted = {self.resolve_topic_name(t) for t in topics} | self.gates
         self.subscriptions_by_topic: dict[str, object] = {}
@@ -207,14 +208,23 @@ class RecorderNode(Node):
 
     def _create(self, topic: str, qos: QoSProfile, note: str) -> None:
         msgtype, msg_cls = self._types[topic]
-        callback = functools.partial(self._on_message, self.writer.connection(topic))
+        handler = self._on_message if self.message_info else self._on_message_now
+        callback = functools.partial(handler, self.writer.connection(topic))
         self.subscriptions_by_topic[topic] = self.create_subscription(msg_cls, topic, callback, qos, raw=True)
         self.get_logger().info(f"recording {topic} [{msgtype}] {qos.reliability.name.lower()} "
                                f"{qos.durability.name.lower()} depth {qos.depth}{note}")
 
     def _on_message(self, connection, data: bytes, info) -> None:
+        """Log time: the rmw reception stamp (SingleThreadedExecutor passes the message info)."""
         self._taken += 1
         stamp = info["received_timestamp"] or time.time_ns()
+        if stamp <= self._cutoff_ns:
+            self.writer.write_connection(connection, stamp, data)
+
+    def _on_message_now(self, connection, data: bytes) -> None:
+        """Log time: when the callback runs (rclpy 9's EventsExecutor cannot pass the message info)."""
+        self._taken += 1
+        stamp = time.time_ns()
         if stamp <= self._cutoff_ns:
             self.writer.write_connection(connection, stamp, data)
 
@@ -316,7 +326,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         executor = make_executor(args.executor)
         node = RecorderNode(writer, args.topics, args.record_all, args.poll, args.depth, args.gate,
-                            args.gate_timeout)
+                            args.gate_timeout, message_info=args.executor != "events")
         executor.add_node(node)
         while rclpy.ok() and not stop.signals and time.monotonic() < end:
             executor.spin_once(timeout_sec=min(0.1, max(0.0, end - time.monotonic())))
