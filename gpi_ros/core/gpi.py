@@ -106,6 +106,10 @@ class GpiConfig:
         Absolute cost added to each sub-interval's normalizer, for noisy sensors.
     min_window_cost
         Smallest accepted ``Σ Ψ̂_l`` of a window, for noisy sensors.
+    gain_growth_max
+        Largest accepted ``|K_new| / max(|K|, |K0|)`` (``robust``; a larger gain comes from noise).
+    monotone_tol
+        Largest relative rise of the value between sweeps (``robust``; exact sweeps decrease it).
     anchored
         Fit on rows anchored at their window's start (``robust`` only; see
         ``_Statistics.rows``); False: the paper's consecutive sub-interval rows.
@@ -129,6 +133,8 @@ class GpiConfig:
     min_window_cost: float = 0.0
     memory: int = 1
     anchored: bool = True
+    gain_growth_max: float = 10.0
+    monotone_tol: float = 1e-6
     max_gap: float | None = None
 
     def validated(self, L: int) -> "GpiConfig":
@@ -150,6 +156,8 @@ class GpiConfig:
             noise_floor=positive(self.noise_floor, "noise_floor", allow_zero=True),
             min_window_cost=positive(self.min_window_cost, "min_window_cost", allow_zero=True),
             memory=integer(self.memory, "memory", minimum=1), max_gap=max_gap,
+            gain_growth_max=positive(self.gain_growth_max, "gain_growth_max"),
+            monotone_tol=positive(self.monotone_tol, "monotone_tol", allow_zero=True),
         )
 
 
@@ -412,6 +420,8 @@ class GpiLearner(WindowedLearner):
         for _ in range(c.sweeps):
             Phi, Psi = _gpi_rows(self._stats, E, recent=self._fit_rows, anchored=c.anchored)
             W, cond, problem = self._fit(Phi, Psi)
+            if not problem:
+                problem = self._implausible(W, None if accepted is None else accepted[0])
             if problem:
                 break
             sweeps += 1
@@ -448,6 +458,28 @@ class GpiLearner(WindowedLearner):
         if not self._positive_definite(W):
             return W, cond, "value estimate not positive definite (evaluated policy not stabilizing)"
         return W, cond, ""
+
+    def _implausible(self, W: np.ndarray, W_previous: np.ndarray | None) -> str:
+        """Rule 3, continued: fits that exact data cannot produce (linear-quadratic case).
+
+        Policy iteration's values decrease (``P_{i+1} <= P_i``) and its gains stay of the order
+        of the stabilizing ones; a fit that breaks either comes from noise, and its greedy policy
+        may destabilize the plant.
+        """
+        if not self._linear:
+            return ""
+        c = self.config
+        K = self._Rinv @ self.B.T @ self.basis.to_matrix(W)
+        reference = max(np.linalg.norm(self._K), np.linalg.norm(self._Rinv @ self.B.T @ self.basis.to_matrix(self.W0)))
+        if np.linalg.norm(K) > c.gain_growth_max * reference:
+            return (f"implausible gain |K| = {np.linalg.norm(K):.3g} > gain_growth_max x {reference:.3g} "
+                    "(noisy data?)")
+        if W_previous is not None:
+            P, P_prev = self.basis.to_matrix(W), self.basis.to_matrix(W_previous)
+            rise = float(np.max(np.linalg.eigvalsh(P - P_prev)))
+            if rise > c.monotone_tol * float(np.max(np.linalg.eigvalsh(P_prev))):
+                return f"value rose by {rise:.3g} between sweeps: not policy improvement (noisy data?)"
+        return ""
 
     def _positive_definite(self, W: np.ndarray) -> bool:
         if isinstance(self.basis, QuadraticBasis):

@@ -5,7 +5,9 @@ Timing convention (the same as the ROS plant node): sample ``k`` is the state
 over ``[t_{k-1}, t_k)``. The controller observes sample ``k``, then computes
 ``u_k = act(t_k, x_k)``, which the plant holds over the next period (exact ZOH).
 An event at time ``t_e`` applies at the first sample with ``t_k >= t_e``, before
-the controller sees it.
+the controller sees it. With a sensor model (``scenario.sensor``) the controller
+observes ``y_k`` (noisy) instead of ``x_k``, and a dropped sample is not observed:
+the plant holds the previous command over that period, as the plant node does.
 
 For a linear plant and a controller that is a fixed gain until its next decision
 time, the runner rolls the closed loop forward in one vectorized block and feeds
@@ -98,6 +100,8 @@ def simulate(scenario: Scenario, controller: Controller, name: str = "controller
     x = scenario.x0.copy()
     events: list[LearnerEvent] = []
     initial_gain = None if controller.policy_gain is None else controller.policy_gain.copy()
+    sensor = scenario.sensor
+    u_held = np.zeros(m)
     k = 0
     while True:
         while pending and pending[0][0] == k:  # plant events at this sample
@@ -107,6 +111,17 @@ def simulate(scenario: Scenario, controller: Controller, name: str = "controller
                 x = (scenario.x0 if ev.x0 is None else ev.x0).copy()
                 events += controller.notify_state_reset(t[k])
         X[k] = x
+        if sensor.active:  # the controller sees measurements; a dropped sample gets no new command
+            y = sensor.measure(x, k)
+            if y is not None:
+                events += controller.observe(t[k], y, U[k])
+                u_held = np.asarray(controller.act(t[k], y), float)
+            if k == N:
+                break
+            x, cost[k + 1] = plant.step(x, u_held, dt, scenario.Q, scenario.R)
+            U[k + 1] = u_held
+            k += 1
+            continue
         events += controller.observe(t[k], x, U[k])
         if k == N:
             break

@@ -14,6 +14,7 @@ A scenario is a YAML mapping (``config/paper.yaml`` is the seed paper's section 
     x0: [0.1, 0.0, 0.0, 0.0]
     events:
       - {t: 30.0, set: {k3: 0.3}, reset_state: true}
+    sensor: {noise_std: 0.0, drop_rate: 0.0, seed: 0}   # optional measurement model
     controllers:
       gpi: {type: gpi, T: 6.6, n: 30, delta1: 1.0e-10, delta2: 1.0, W0: [0,0,0,0,0,0,0,0,0,4]}
       lqr: {type: lqr}        # designed for the plant as configured (before any event)
@@ -40,6 +41,7 @@ from .gpi import GpiConfig, GpiLearner, weights_from_gain
 from .lqr import lqr
 from .offpolicy import OffPolicyConfig, OffPolicyLearner
 from .probing import ProbingConfig
+from .sensor import SensorModel
 from .validation import as_matrix, as_vector, check_pd, check_psd, positive
 
 CONTROLLER_TYPES = ("gpi", "offpolicy", "lqr", "linear")
@@ -81,6 +83,7 @@ class Scenario:
     events: tuple[PlantEvent, ...]
     controllers: tuple[ControllerSpec, ...]
     plant_config: dict = field(default_factory=dict)
+    sensor: SensorModel = field(default_factory=SensorModel)
     source: dict = field(default_factory=dict)
 
     @property
@@ -128,7 +131,7 @@ def parse_scenario(data: Any) -> Scenario:
     """Validate a scenario given as a mapping (the parsed YAML)."""
     _mapping(data, "scenario")
     _keys(data, "", required={"plant", "x0", "duration", "rate_hz", "controllers"},
-          optional={"name", "description", "cost", "events"})
+          optional={"name", "description", "cost", "events", "sensor"})
     duration = positive(data["duration"], "duration")
     rate_hz = positive(data["rate_hz"], "rate_hz")
     plant_config = dict(_mapping(data["plant"], "plant"))
@@ -142,10 +145,13 @@ def parse_scenario(data: Any) -> Scenario:
     check_pd(R, "cost.R")
     x0 = as_vector(data["x0"], "x0", n)
     events = _events(data.get("events") or [], plant, duration)
+    sensor_config = dict(_mapping(data.get("sensor") or {}, "sensor"))
+    _keys(sensor_config, "sensor", required=set(), optional={"noise_std", "drop_rate", "seed"})
+    sensor = SensorModel(**sensor_config)
     controllers = _controllers(data["controllers"], n, m)
     scenario = Scenario(name=str(data.get("name", "scenario")), duration=duration, rate_hz=rate_hz, plant=plant,
                         Q=Q, R=R, x0=x0, events=events, controllers=controllers, plant_config=plant_config,
-                        source=dict(data))
+                        sensor=sensor, source=dict(data))
     for spec in controllers:  # every matrix checked now, before any simulation
         build_controller(spec, scenario)
     return scenario
