@@ -471,7 +471,7 @@ class GpiLearner(WindowedLearner):
         c = self.config
         K = self._Rinv @ self.B.T @ self.basis.to_matrix(W)
         reference = max(np.linalg.norm(self._K), np.linalg.norm(self._Rinv @ self.B.T @ self.basis.to_matrix(self.W0)))
-        if np.linalg.norm(K) > c.gain_growth_max * reference:
+        if reference > 0 and np.linalg.norm(K) > c.gain_growth_max * reference:  # (no scale when K = K0 = 0)
             return (f"implausible gain |K| = {np.linalg.norm(K):.3g} > gain_growth_max x {reference:.3g} "
                     "(noisy data?)")
         if W_previous is not None:
