@@ -151,6 +151,12 @@ def _plant_parameters(config: dict, prefix: str) -> dict[str, Any]:
     return {f"{prefix}.type": kind, f"{prefix}.n": int(A.shape[0]), f"{prefix}.a": _flat(A), f"{prefix}.b": _flat(B)}
 
 
+def _probing_parameters(opts: dict) -> dict[str, Any]:
+    defaults = ProbingConfig()
+    return {f"learner.probing.{key}": float(value) if isinstance(getattr(defaults, key), float) else value
+            for key, value in (opts.get("probing") or {}).items()}
+
+
 def _plant_node(scenario: Scenario, ns: str, selected: str, known: list[str], clock_mode: str,
                 subscribers: int) -> NodeSpec:
     params = {
@@ -183,10 +189,11 @@ def _controller_node(scenario: Scenario, spec, ns: str) -> NodeSpec:
         else:
             params["initial_gain"] = _flat(opts["initial_gain"])
         for key in GpiConfig.__dataclass_fields__:
-            if key in opts and key != "max_gap":
+            if key in opts and key not in ("max_gap", "probing"):
                 value = opts[key]
                 default = getattr(GpiConfig(), key)
                 params[f"learner.{key}"] = float(value) if isinstance(default, float) else value
+        params.update(_probing_parameters(opts))
         return NodeSpec("gpi_controller", ns, spec.name, params)
     if spec.type == "offpolicy":
         params = {"name": spec.name, "learner.type": "offpolicy", "model.n": n, "model.m": m,
@@ -195,10 +202,7 @@ def _controller_node(scenario: Scenario, spec, ns: str) -> NodeSpec:
         for key in OffPolicyConfig.__dataclass_fields__:
             if key in opts and key not in ("max_gap", "probing"):
                 params[f"learner.{key}"] = float(opts[key]) if isinstance(getattr(defaults, key), float) else opts[key]
-        probe_defaults = ProbingConfig()
-        for key, value in (opts.get("probing") or {}).items():
-            params[f"learner.probing.{key}"] = float(value) if isinstance(getattr(probe_defaults, key), float) \
-                else value
+        params.update(_probing_parameters(opts))
         return NodeSpec("gpi_controller", ns, spec.name, params)
     params = {"name": spec.name, "cost.q": _flat(weight_matrix(opts.get("Q", scenario.Q.tolist()), "Q", n)),
               "cost.r": _flat(weight_matrix(opts.get("R", scenario.R.tolist()), "R", m))}

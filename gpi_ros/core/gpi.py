@@ -61,7 +61,7 @@ Modes
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -69,6 +69,7 @@ import numpy as np
 from .basis import Basis, QuadraticBasis
 from .errors import ConfigError
 from .events import HALT, REJECTED, RESTART, UPDATE, LearnerEvent
+from .probing import ProbingConfig
 from .validation import as_matrix, as_vector, check_pd, check_psd, choice, integer, positive
 from .detection import ChangeDetector
 from .windowing import RowBuffer, WindowedLearner, cumulative_by_group
@@ -104,6 +105,17 @@ class GpiConfig:
         Sub-intervals in a row above ``delta2`` that mean a change (``robust`` only).
     noise_floor
         Absolute cost added to each sub-interval's normalizer, for noisy sensors.
+    noise_sigmas
+        Standard deviations of the residual's measurement-noise spread (estimated online from
+        the samples' second differences) added to the detection normalizer; 0 = off.
+    filter_tau
+        Time constant (s) of the data prefilter (:mod:`gpi_ros.core.prefilter`): the same
+        low-pass on states and inputs keeps the data an exact trajectory and reduces white
+        measurement noise; 0 = off.
+    probing
+        :class:`~gpi_ros.core.probing.ProbingConfig` of a probing signal added to the policy for
+        ``duration`` s after every (re)start (``robust`` only: its rows stay exact off-policy);
+        default: none, as in the paper.
     min_window_cost
         Smallest accepted ``Σ Ψ̂_l`` of a window, for noisy sensors.
     gain_growth_max
@@ -130,6 +142,9 @@ class GpiConfig:
     cond_max: float = 1e8
     detect_consecutive: int = 2
     noise_floor: float = 0.0
+    noise_sigmas: float = 3.0
+    filter_tau: float = 0.0
+    probing: ProbingConfig = field(default_factory=lambda: ProbingConfig(kind="none"))
     min_window_cost: float = 0.0
     memory: int = 1
     anchored: bool = True
@@ -154,6 +169,10 @@ class GpiConfig:
             cond_max=positive(self.cond_max, "cond_max"),
             detect_consecutive=integer(self.detect_consecutive, "detect_consecutive", minimum=1),
             noise_floor=positive(self.noise_floor, "noise_floor", allow_zero=True),
+            noise_sigmas=positive(self.noise_sigmas, "noise_sigmas", allow_zero=True),
+            filter_tau=positive(self.filter_tau, "filter_tau", allow_zero=True),
+            probing=(self.probing if isinstance(self.probing, ProbingConfig)
+                     else ProbingConfig(**dict(self.probing))).validated(),
             min_window_cost=positive(self.min_window_cost, "min_window_cost", allow_zero=True),
             memory=integer(self.memory, "memory", minimum=1), max_gap=max_gap,
             gain_growth_max=positive(self.gain_growth_max, "gain_growth_max"),
@@ -220,7 +239,8 @@ class GpiLearner(WindowedLearner):
         self._Rinv = np.linalg.inv(self.R)
         self.W0 = as_vector(W0, "W0", L)
         self.config = (config or GpiConfig()).validated(L)
-        super().__init__(n, m, self.config.T, self.config.n, self.config.max_gap)
+        super().__init__(n, m, self.config.T, self.config.n, self.config.max_gap, self.config.filter_tau,
+                         self.config.probing)
         self.L, self.m = L, m
         self._linear = isinstance(basis, QuadraticBasis) and self.B is not None
         # D(x) = D_map' x in the linear-quadratic case (rows: D(e_i) flattened)
@@ -230,20 +250,22 @@ class GpiLearner(WindowedLearner):
         self._fit_rows = self.config.n * memory  # rows a fit uses: the last `memory` windows
         # per-sub-interval integrals (module docstring); committed rows stay valid data for
         # evaluating any policy until the dynamics change, so a fit may use several windows
-        self._stats = RowBuffer(self.config.n * memory + 1, phi_start=(L,), phi_end=(L,), q=(), uRu=(),
+        self._stats = RowBuffer(self.config.n * memory + 1, x_start=(n,), x_end=(n,), phi_start=(L,), phi_end=(L,),
+                                q=(), uRu=(),
                                 Du=(L,), DD=(L, L))
         self._prev_D: np.ndarray | None = None  # D(x_prev), cached between batches
         self.iteration = 0
         self.weights = self.W0.copy()          # policy weights: u = -½R⁻¹D(x)'W
         self._value_of: np.ndarray | None = None  # W is the value of μ_E with these E; None: no estimate
-        self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor)
+        self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor,
+                                        self.config.noise_sigmas)
         self._set_gain()
 
     # ------------------------------------------------------------------ policy
     @property
     def gain(self) -> np.ndarray | None:
-        """``K`` with ``u = -Kx`` (linear case, eq. 4), else None."""
-        return self._K
+        """``K`` with ``u = -Kx`` (linear case, eq. 4, no probing at the moment), else None."""
+        return None if self.probing_active else self._K
 
     @property
     def policy_gain(self) -> np.ndarray | None:
@@ -254,9 +276,11 @@ class GpiLearner(WindowedLearner):
         """Greedy policy of the current weights at time ``t``, eq. (14): ``u = -½ R⁻¹ g(x)' ∇φ(x)' W``."""
         x = np.asarray(x, float)
         if self._K is not None:
-            return -self._K @ x
-        D = self._input_gradient(x[None, :])[0]
-        return -0.5 * self._Rinv @ (D.T @ self.weights)
+            u = -self._K @ x
+        else:
+            D = self._input_gradient(x[None, :])[0]
+            u = -0.5 * self._Rinv @ (D.T @ self.weights)
+        return u + self.probing(t) if self.probing.active(t) else u
 
     @property
     def value_matrix(self) -> np.ndarray | None:
@@ -307,7 +331,7 @@ class GpiLearner(WindowedLearner):
         return np.einsum("kln,knm->klm", G, gx)
 
     def _start_window(self, t: float, x: np.ndarray) -> None:
-        self._stats.open(new_window=True, phi_start=self.basis.features(x[None, :])[0])
+        self._stats.open(new_window=True, x_start=x, phi_start=self.basis.features(x[None, :])[0])
         self._prev_D = self._input_gradient(x[None, :])[0]
 
     def _accumulate(self, x_prev: np.ndarray, dt: np.ndarray, X: np.ndarray, U: np.ndarray) -> None:
@@ -343,7 +367,7 @@ class GpiLearner(WindowedLearner):
     # --------------------------------------------------------------- decisions
     def _finish_subinterval(self, t: float, x: np.ndarray, last: bool) -> tuple[list[LearnerEvent], bool]:
         phi = self.basis.features(x[None, :])[0]
-        self._stats.close(phi_end=phi)
+        self._stats.close(x_end=x, phi_end=phi)
         events: list[LearnerEvent] = []
         if self.config.mode == "robust" and self._value_of is not None:
             restart = self._detect(t, self._stats.last)
@@ -352,7 +376,7 @@ class GpiLearner(WindowedLearner):
         if last:
             events.append(self._decide(t))
         else:
-            self._stats.open(new_window=False, phi_start=phi)
+            self._stats.open(new_window=False, x_start=x, phi_start=phi)
         return events, False
 
     def _detect(self, t: float, row: int) -> LearnerEvent | None:
@@ -363,12 +387,18 @@ class GpiLearner(WindowedLearner):
         psi = S.q[row] + 0.25 * (DDE @ E)
         phi_row = S.phi_start[row] - S.phi_end[row] + S.Du[row] + 0.5 * DDE
         eps = float(psi - phi_row @ self.weights)
-        if not self._detector.update(eps, float(psi)):
+        sigma = self.data_noise_std
+        spread = 0.0
+        if sigma > 0:  # ε_l's spread from the noise of the two boundary states: σ |∇V(y)| each
+            G = self.basis.gradient(np.stack((S.x_start[row], S.x_end[row])))
+            spread = sigma * float(np.linalg.norm(np.einsum("kln,l->kn", G, self.weights)))
+        if not self._detector.update(eps, float(psi), spread):
             return None
         return self._restart(t, self._detector.reason(), abs(eps), self._detector.last_ratio, float("nan"))
 
     def _restart(self, t: float, reason: str, residual: float, normalized: float, cond: float) -> LearnerEvent:
         self._stats.clear()
+        self.probing.restart(t)
         self.weights = self.W0.copy()
         self._value_of = None
         self._detector.reset()

@@ -34,7 +34,7 @@ from .basis import QuadraticBasis
 from .detection import ChangeDetector
 from .errors import ConfigError
 from .events import REJECTED, RESTART, UPDATE, LearnerEvent
-from .probing import ProbingConfig, ProbingSignal
+from .probing import ProbingConfig
 from .validation import as_matrix, check_pd, check_psd, integer, positive
 from .windowing import RowBuffer, WindowedLearner, cumulative_by_group
 
@@ -55,6 +55,8 @@ class OffPolicyConfig:
         Change detection, as for the GPI learner (normalized per sub-interval).
     memory
         Windows of rows used by each fit.
+    filter_tau
+        Time constant (s) of the data prefilter (:mod:`gpi_ros.core.prefilter`); 0 = off.
     excitation_min
         Smallest ``∫|u + Kx|² / ∫|Kx|²`` of a window that is fitted (see ``_excited``).
     probing
@@ -71,8 +73,10 @@ class OffPolicyConfig:
     delta2: float = 0.1
     detect_consecutive: int = 2
     noise_floor: float = 0.0
+    noise_sigmas: float = 3.0
     memory: int = 1
     excitation_min: float = 1e-3
+    filter_tau: float = 0.0
     probing: ProbingConfig = field(default_factory=ProbingConfig)
     max_gap: float | None = None
 
@@ -88,8 +92,10 @@ class OffPolicyConfig:
                        delta2=positive(self.delta2, "delta2"),
                        detect_consecutive=integer(self.detect_consecutive, "detect_consecutive", minimum=1),
                        noise_floor=positive(self.noise_floor, "noise_floor", allow_zero=True),
+                       noise_sigmas=positive(self.noise_sigmas, "noise_sigmas", allow_zero=True),
                        memory=integer(self.memory, "memory", minimum=1), probing=probing.validated(),
                        excitation_min=positive(self.excitation_min, "excitation_min", allow_zero=True),
+                       filter_tau=positive(self.filter_tau, "filter_tau", allow_zero=True),
                        max_gap=T / n if self.max_gap is None else positive(self.max_gap, "max_gap"))
 
 
@@ -118,23 +124,24 @@ class OffPolicyLearner(WindowedLearner):
         check_pd(self.R, "R")
         self.K0 = as_matrix(K0, "initial_gain", (m, n))
         self.config = (config or OffPolicyConfig()).validated(self.basis.L + m * n)
-        super().__init__(n, m, self.config.T, self.config.n, self.config.max_gap)
+        super().__init__(n, m, self.config.T, self.config.n, self.config.max_gap, self.config.filter_tau,
+                         self.config.probing)
         self.L, self.m = self.basis.L, m
-        self._rows = RowBuffer(self.config.n * self.config.memory + 1, phi_start=(self.L,), phi_end=(self.L,),
+        self._rows = RowBuffer(self.config.n * self.config.memory + 1, x_start=(n,), x_end=(n,),
+                               phi_start=(self.L,), phi_end=(self.L,),
                                Ixx=(n, n), Iux=(m, n), Iuu=(m, m))
-        self.probing = ProbingSignal(self.config.probing, m)
         self.iteration = 0
         self._K = self.K0.copy()
         self.weights = np.zeros(self.L)
         self._fit: tuple[np.ndarray, np.ndarray] | None = None  # (K evaluated, z) of the last accepted fit
-        self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor)
-        self._t_last = -np.inf
+        self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor,
+                                        self.config.noise_sigmas)
 
     # ------------------------------------------------------------------ policy
     @property
     def gain(self) -> np.ndarray | None:
         """Current gain while not probing (then ``u = -Kx`` exactly), else None."""
-        return None if self.probing.active(self._t_last) else self._K
+        return None if self.probing_active else self._K
 
     @property
     def policy_gain(self) -> np.ndarray:
@@ -160,14 +167,8 @@ class OffPolicyLearner(WindowedLearner):
         return [self.interrupt(t, "plant state reset: window dropped")]
 
     # ------------------------------------------------------------ integrals
-    def observe_batch(self, t: np.ndarray, X: np.ndarray, U: np.ndarray) -> list[LearnerEvent]:
-        t = np.asarray(t, float).reshape(-1)
-        if t.size:
-            self._t_last = float(t[-1])
-        return super().observe_batch(t, X, U)
-
     def _start_window(self, t: float, x: np.ndarray) -> None:
-        self._rows.open(new_window=True, phi_start=self.basis.features(x[None, :])[0])
+        self._rows.open(new_window=True, x_start=x, phi_start=self.basis.features(x[None, :])[0])
 
     def _accumulate(self, x_prev: np.ndarray, dt: np.ndarray, X: np.ndarray, U: np.ndarray) -> None:
         """Trapezoidal rule on ``x x'``, exact hold of ``u`` over each step."""
@@ -194,7 +195,7 @@ class OffPolicyLearner(WindowedLearner):
     # ------------------------------------------------------------- decisions
     def _finish_subinterval(self, t: float, x: np.ndarray, last: bool) -> tuple[list[LearnerEvent], bool]:
         phi = self.basis.features(x[None, :])[0]
-        self._rows.close(phi_end=phi)
+        self._rows.close(x_end=x, phi_end=phi)
         if self._fit is not None:
             K_eval, z = self._fit
             row = np.array([self._rows.last])
@@ -203,12 +204,17 @@ class OffPolicyLearner(WindowedLearner):
                                     2.0 * (self.R @ (S.Iux[row[0]] + K_eval @ S.Ixx[row[0]])).reshape(1, -1)), axis=1)
             psi = float(np.sum((self.Q + K_eval.T @ self.R @ K_eval) * S.Ixx[row[0]]))
             eps = float(psi - A_row[0] @ z)
-            if self._detector.update(eps, psi):
+            sigma = self.data_noise_std
+            spread = 0.0
+            if sigma > 0:  # the boundary states' noise: σ |∇V(y)| = σ |2 P y| each
+                P = self.basis.to_matrix(z[: self.L])
+                spread = sigma * float(np.linalg.norm(2.0 * np.stack((S.x_start[row[0]], S.x_end[row[0]])) @ P))
+            if self._detector.update(eps, psi, spread):
                 return [self._restart(t, self._detector.reason(), abs(eps), self._detector.last_ratio)], True
         if last:
             event = self._decide(t)
             return ([] if event is None else [event]), False
-        self._rows.open(new_window=False, phi_start=phi)
+        self._rows.open(new_window=False, x_start=x, phi_start=phi)
         return [], False
 
     def _restart(self, t: float, reason: str, residual: float, normalized: float) -> LearnerEvent:

@@ -19,7 +19,10 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from .detection import NoiseEstimator
 from .events import LearnerEvent
+from .prefilter import Prefilter
+from .probing import ProbingConfig, ProbingSignal
 
 #: Samples this close to a boundary (s) count as on it (guards float rounding of k * dt).
 TIME_TOLERANCE = 1e-7
@@ -41,8 +44,12 @@ class WindowedLearner(ABC):
         the open window is dropped and a new one starts at the later sample.
     """
 
-    def __init__(self, n_states: int, n_inputs: int, T: float, n_sub: int, max_gap: float) -> None:
+    def __init__(self, n_states: int, n_inputs: int, T: float, n_sub: int, max_gap: float,
+                 filter_tau: float = 0.0, probing: ProbingConfig | None = None) -> None:
         self.n_states, self.n_inputs = int(n_states), int(n_inputs)
+        self.probing = ProbingSignal(probing or ProbingConfig(kind="none"), self.n_inputs)
+        self._t_last = -np.inf  # time of the latest sample (probing is a function of time)
+        self.prefilter = Prefilter(filter_tau) if filter_tau > 0 else None
         self.T, self.n_sub, self.max_gap = float(T), int(n_sub), float(max_gap)
         self.h = self.T / self.n_sub
         self._t_prev: float | None = None
@@ -50,12 +57,24 @@ class WindowedLearner(ABC):
         self._window_start = 0.0
         self._closed = 0
         self._next_boundary = -np.inf
+        self.noise = NoiseEstimator()
 
     # ------------------------------------------------------------------ public
     @property
     def next_decision_time(self) -> float:
         """Earliest sample time at which the policy may change (``-inf``: the next sample)."""
         return self._next_boundary if self._x_prev is not None else -np.inf
+
+    @property
+    def probing_active(self) -> bool:
+        """True while the probing signal is on (then the policy is not a pure gain)."""
+        return self.probing.active(self._t_last)
+
+    @property
+    def data_noise_std(self) -> float:
+        """Standard deviation of the measurement noise in the data the learner integrates."""
+        sigma = self.noise.sigma
+        return sigma if self.prefilter is None else sigma * self.prefilter.noise_factor()
 
     @property
     def window_start(self) -> float:
@@ -75,11 +94,14 @@ class WindowedLearner(ABC):
         """
         x = np.asarray(x, float)
         u = np.asarray(u, float).reshape(-1)
-        if self._x_prev is not None and x.shape == (self.n_states,) and u.shape == (self.n_inputs,):
+        self._t_last = float(t)
+        if self.prefilter is None and self._x_prev is not None and x.shape == (self.n_states,) \
+                and u.shape == (self.n_inputs,):
             dt = t - self._t_prev
             if (t < self._next_boundary - TIME_TOLERANCE and 0.0 < dt <= self.max_gap
                     and np.isfinite(x).all() and np.isfinite(u).all()):
                 self._accumulate_one(self._x_prev, dt, x, u)
+                self.noise.update(x[None, :])
                 self._t_prev, self._x_prev = t, x.copy()
                 return []
         return self.observe_batch(np.array([t], float), x[None, :], u.reshape(1, -1))
@@ -92,6 +114,8 @@ class WindowedLearner(ABC):
         t = np.asarray(t, float).reshape(-1)
         X = np.asarray(X, float).reshape(t.shape[0], -1)
         U = np.asarray(U, float).reshape(t.shape[0], -1)
+        if t.size:
+            self._t_last = float(t[-1])
         if X.shape[1] != self.n_states or U.shape[1] != self.n_inputs:
             raise ValueError(f"expected states of size {self.n_states} and inputs of size {self.n_inputs}, "
                              f"got {X.shape[1]} and {U.shape[1]}")
@@ -141,17 +165,25 @@ class WindowedLearner(ABC):
     # ---------------------------------------------------------------- internals
     def _interrupt(self, t: float, reason: str, reset_weights: bool = False) -> LearnerEvent:
         self._t_prev = self._x_prev = None
+        self.noise.forget_tail()
+        if self.prefilter is not None:
+            self.prefilter.reset()
         self._closed = 0
         self._next_boundary = -np.inf
         return self._on_interrupt(t, reason, reset_weights)
 
     def _begin(self, t: float, x: np.ndarray) -> None:
+        if self._x_prev is None and self.prefilter is None:  # first sample after a break: noise tail
+            self.noise.update(x[None, :])
         self._t_prev, self._x_prev = t, x.copy()
         self._window_start, self._closed = t, 0
         self._next_boundary = t + self.h
         self._start_window(t, x)
 
     def _feed(self, t: np.ndarray, X: np.ndarray, U: np.ndarray) -> list[LearnerEvent]:
+        if self.prefilter is not None and t.size:
+            self.noise.update(X)  # the noise level of the raw measurements
+            t, X, U = self.prefilter.apply(t, X, U)
         events: list[LearnerEvent] = []
         i, N = 0, t.shape[0]
         while i < N:
@@ -173,6 +205,8 @@ class WindowedLearner(ABC):
                 i = g
                 continue
             self._accumulate(self._x_prev, dt, X[i : end + 1], U[i : end + 1])
+            if self.prefilter is None:
+                self.noise.update(X[i : end + 1])
             self._t_prev, self._x_prev = float(t[end]), X[end].copy()
             if j <= end:
                 self._closed += 1

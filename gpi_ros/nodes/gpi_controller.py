@@ -51,6 +51,10 @@ LEARNER_PARAMS = {
     "min_window_cost": (_DEFAULTS.min_window_cost, "robust: smallest accepted window cost"),
     "memory": (_DEFAULTS.memory, "robust: windows of rows used by each fit"),
     "anchored": (_DEFAULTS.anchored, "robust: fit on rows anchored at the window start"),
+    "noise_sigmas": (_DEFAULTS.noise_sigmas, "robust: noise spreads added to the detection normalizer"),
+    "filter_tau": (_DEFAULTS.filter_tau, "robust: data prefilter time constant (s), 0 = off"),
+    "gain_growth_max": (_DEFAULTS.gain_growth_max, "robust: largest accepted gain growth of an update"),
+    "monotone_tol": (_DEFAULTS.monotone_tol, "robust: largest relative value rise between sweeps"),
 }
 _OFF = OffPolicyConfig()
 OFFPOLICY_PARAMS = {
@@ -64,6 +68,8 @@ OFFPOLICY_PARAMS = {
     "noise_floor": (_OFF.noise_floor, "absolute cost added to the detection normalizer"),
     "memory": (_OFF.memory, "windows of rows used by each fit"),
     "excitation_min": (_OFF.excitation_min, "smallest off-policy input energy ratio of a fitted window"),
+    "noise_sigmas": (_OFF.noise_sigmas, "noise spreads added to the detection normalizer"),
+    "filter_tau": (_OFF.filter_tau, "data prefilter time constant (s), 0 = off"),
 }
 _PROBE = ProbingConfig()
 PROBING_PARAMS = {name: (getattr(_PROBE, name), f"probing: {name}") for name in ProbingConfig.__dataclass_fields__}
@@ -98,10 +104,12 @@ class GpiControllerNode(Node):
             if W0:
                 self.options["initial_gain"] = None
             self._learner_params = LEARNER_PARAMS
+            probing_defaults = GpiConfig().probing
         else:
             self._learner_params = OFFPOLICY_PARAMS
-            self.options["probing"] = {key: declare(self, f"learner.probing.{key}", default, text)
-                                       for key, (default, text) in PROBING_PARAMS.items()}
+            probing_defaults = OffPolicyConfig().probing
+        self.options["probing"] = {key: declare(self, f"learner.probing.{key}", getattr(probing_defaults, key), text)
+                                   for key, (default, text) in PROBING_PARAMS.items()}
         for key, (default, text) in self._learner_params.items():
             self.options[key] = declare(self, f"learner.{key}", default, text)
         self.status_period = declare(self, "status_period", 1.0, "simulation seconds between periodic gpi_status")
@@ -215,8 +223,6 @@ class GpiControllerNode(Node):
             elif p.name == "status_period":
                 if not (isinstance(p.value, float) and p.value > 0):
                     return rejected(f"status_period: expected a positive number of seconds, got {p.value!r}")
-        if not options["probing"]:
-            del options["probing"]
         try:
             learner = self._make_learner(options)
         except (ConfigError, TypeError) as exc:
