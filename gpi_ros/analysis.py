@@ -51,6 +51,7 @@ PARAMS_TYPE = "gpi_ros_interfaces/msg/PlantParams"
 #: Relative residual below which ``u_k = -K x_{k-1}`` counts as an exact fixed linear law.
 GAIN_FIT_TOLERANCE = 1e-6
 _FLAGS_NOT_FEEDBACK = 4 | 8 | 16  # FLAG_FAILSAFE | FLAG_SATURATED | FLAG_SWITCHED
+FAILSAFE = "failsafe"            # PlantState.SOURCE_FAILSAFE
 
 
 class AnalysisError(GpiRosError):
@@ -157,7 +158,8 @@ def _plant_run(bag: Path, ns: str, states: list, statuses: list, params: list, c
 
     end = t[-1] + dt
     phases, Q, R, revisions = _phases(params, n, m, t[0], end, warnings)
-    main_controller = max((c for c in applied if c), key=lambda c: applied[c], default="")
+    # the controller whose force was applied most (the plant's own fail-safe law is not a controller)
+    main_controller = max((c for c in applied if c and c != FAILSAFE), key=lambda c: applied[c], default="")
     traj = Trajectory(name=ns, t=t, x=X, u=U, step_cost=cost)
     gain_source = _learner_gains(traj, statuses, main_controller, n, warnings)
     if gain_source is None:

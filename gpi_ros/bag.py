@@ -278,7 +278,7 @@ def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[
             yield BagMessage(conn.topic, conn.msgtype, timestamp, reader.deserialize(raw, conn.msgtype))
 
 
-def _open(path: Path) -> AnyReader:
+def _open(path: Path) -> "_Opened":
     """An opened :class:`AnyReader` (use it as a context manager to close it)."""
     if not path.exists():
         raise BagError(f"{path}: no such bag")

@@ -25,13 +25,18 @@ topic is recording from its publishers (or after ``--gate-timeout``, default
 ``min_subscribers`` counting the recorder waits for that subscription to its
 ``state``, so its first commands and learner status are recorded too.
 
+Executor: ``--executor events`` (default, as the other nodes; env
+``GPI_ROS_EXECUTOR``) is rclpy's EventsExecutor, ~40 % less CPU per message; its
+callbacks get no message info, so the log time is the callback's wall clock.
+``--executor single`` logs the rmw reception stamp instead.
+
 SIGINT/SIGTERM or the end of ``--duration`` stop it. The recorder handles both
-signals itself (rclpy's handlers would shut the context down at once and drop
-what is still queued): it first takes, for at most ``--drain`` s, the messages
-received before the signal that are still in the subscription queues (a second
-signal ends that at once), then finalizes the bag (MCAP summary, metadata.yaml with
-the per-topic counts also in ``custom_data``) and prints the counts, last as one
-``counts: {json}`` line.
+signals itself (rclpy's handlers would shut the context down at once and drop what
+is still queued): it first writes what is still in the subscription queues, for at
+most ``--drain`` s (default 0.3; a second signal ends that at once; with
+``single`` only messages received before the signal), then finalizes the bag (MCAP
+summary, metadata.yaml with the per-topic counts also in ``custom_data``) and
+prints the counts, last as one ``counts: {json}`` line.
 """
 
 from __future__ import annotations
@@ -49,7 +54,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -57,12 +62,23 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.utilities import remove_ros_args
 
 from gpi_ros.bag import BagError, BagWriter, qos_record
-from gpi_ros.nodes.common import EXECUTORS, make_executor
 
 #: Topics ``--all`` leaves out unless they are named explicitly.
 EXCLUDED_TOPICS = ("/rosout", "/parameter_events")
 #: Default subscription depth: one second of a 1 kHz stream.
 DEFAULT_DEPTH = 1000
+#: ``--executor`` choices (as ``gpi_ros.nodes.common.EXECUTORS``, which this light node does not import:
+#: common pulls in scipy and python-control, seconds of start-up on a loaded machine).
+EXECUTORS = ("events", "single")
+
+
+def make_executor(kind: str):
+    """``events``: rclpy.experimental.EventsExecutor (less CPU per message); ``single``: SingleThreadedExecutor."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    return SingleThreadedExecutor()
 
 
 def subscription_qos(publishers: Sequence[TopicEndpointInfo], depth: int = DEFAULT_DEPTH) -> QoSProfile:
@@ -224,17 +240,20 @@ class RecorderNode(Node):
     def _on_message_now(self, connection, data: bytes) -> None:
         """Log time: when the callback runs (rclpy 9's EventsExecutor cannot pass the message info)."""
         self._taken += 1
-        stamp = time.time_ns()
-        if stamp <= self._cutoff_ns:
-            self.writer.write_connection(connection, stamp, data)
+        self.writer.write_connection(connection, time.time_ns(), data)
 
     def drain(self, executor, cutoff_ns: int, timeout: float, abort: Callable[[], bool]) -> None:
-        """Write what had arrived before ``cutoff_ns`` and is still queued; later messages are dropped.
+        """Write what is still queued after a stop request, for at most ``timeout`` s.
 
+        With the message info (SingleThreadedExecutor) only messages received before
+        ``cutoff_ns`` are kept. Without it (EventsExecutor) the reception time is not
+        known: a queued message and one that arrived after the signal look alike, so
+        everything taken is kept (the bag may extend up to ``timeout`` s past the signal).
         Stops when nothing was taken for 10 ms, after ``timeout`` s, or when ``abort()``.
         """
         self._poll_timer.cancel()
-        self._cutoff_ns = cutoff_ns
+        if self.message_info:
+            self._cutoff_ns = cutoff_ns
         deadline = time.monotonic() + timeout
         idle_since = time.monotonic()
         taken = self._taken
@@ -275,9 +294,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "(0 = wait forever)")
     parser.add_argument("--depth", type=int, default=DEFAULT_DEPTH, help="subscription history depth")
     parser.add_argument("--poll", type=float, default=0.1, help="graph polling period (s)")
-    parser.add_argument("--drain", type=float, default=0.5, metavar="S",
-                        help="on SIGINT/SIGTERM, keep taking the messages received before the signal for at most "
-                             "S seconds (a second signal stops at once)")
+    parser.add_argument("--drain", type=float, default=0.3, metavar="S",
+                        help="on SIGINT/SIGTERM, keep writing the queued messages for at most S seconds (a second "
+                             "signal stops at once)")
     parser.add_argument("--executor", choices=EXECUTORS, default=os.environ.get("GPI_ROS_EXECUTOR", "events"),
                         help="rclpy executor (events: rclpy.experimental.EventsExecutor)")
     return parser
