@@ -142,17 +142,6 @@ def _cmd_reset(args: argparse.Namespace) -> int:
     return _service_call(args, ResetPlant, "reset", request)
 
 
-def _cmd_record(args: argparse.Namespace) -> int:
-    from gpi_ros.nodes.recorder import main as recorder_main
-
-    return int(recorder_main(args.recorder_args) or 0)
-
-
-def _cmd_analyze(args: argparse.Namespace) -> int:
-    from gpi_ros.analysis import main as analysis_main
-
-    return int(analysis_main(args.analysis_args) or 0)
-
 
 def _add_stack_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario YAML, e.g. config/paper.yaml")
@@ -232,18 +221,22 @@ def build_parser() -> argparse.ArgumentParser:
     _add_service_options(reset)
     reset.set_defaults(func=_cmd_reset)
 
-    record = sub.add_parser("record", help="record topics into a rosbag2 (MCAP) folder", add_help=False)
-    record.add_argument("recorder_args", nargs=argparse.REMAINDER)
-    record.set_defaults(func=_cmd_record)
-
-    analyze = sub.add_parser("analyze", help="figures and summary from one or more bags", add_help=False)
-    analyze.add_argument("analysis_args", nargs=argparse.REMAINDER)
-    analyze.set_defaults(func=_cmd_analyze)
+    # listed for --help; main() hands their arguments to the modules before parsing
+    sub.add_parser("record", help="record topics into a rosbag2 (MCAP) folder (gpi-ros record --help)")
+    sub.add_parser("analyze", help="figures and summary from one or more bags (gpi-ros analyze --help)")
     return parser
+
+
+PASS_THROUGH = {"record": "gpi_ros.nodes.recorder", "analyze": "gpi_ros.analysis"}
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``gpi-ros`` console script."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in PASS_THROUGH:  # these parse their own options (argparse REMAINDER cannot)
+        import importlib
+
+        return int(importlib.import_module(PASS_THROUGH[argv[0]]).main(argv[1:]) or 0)
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -18,7 +18,7 @@ import yaml
 from rclpy.executors import ExternalShutdownException
 
 from gpi_ros.core.errors import ConfigError
-from gpi_ros.nodes.common import EXECUTORS, make_executor
+from gpi_ros.nodes.executors import EXECUTORS, make_executor
 
 NODE_CLASSES = {
     "plant_sim": ("plant_sim.plant_node", "PlantSimNode"),

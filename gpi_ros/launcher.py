@@ -81,7 +81,7 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
         if bag is not None:
             if bag.exists():
                 raise LaunchError(f"{bag} exists already: choose another --out directory")
-            group.start_node("recorder", "recorder", args=["--all", "-o", str(bag)])
+            group.start_node("recorder", "recorder", args=recorder_arguments(stack, bag))
         plants = []
         if composed:
             manifest = run_dir / "stack.yaml"
@@ -136,6 +136,19 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
     if failed:
         raise LaunchError(f"nodes exited with errors {failed}\n{group.logs()[-6000:]}")
     return LaunchResult(run_dir, bag, wall, codes)
+
+
+def recorder_arguments(stack: Stack, bag: Path) -> list[str]:
+    """The recorder's topics: every plant's command, plant_params and learner status, with the
+    state stream gated (subscribed last), so a lockstep plant that waits for its recorder starts
+    only when everything it causes is being recorded."""
+    topics: list[str] = []
+    for ns in stack.plants:
+        topics += [f"{ns}/command", f"{ns}/plant_params"]
+        if any(spec.executable == "gpi_controller" and spec.namespace == ns for spec in stack.nodes):
+            topics.append(f"{ns}/gpi_status")
+    gates = [arg for ns in stack.plants for arg in ("--gate", f"{ns}/state")]
+    return [*topics, *gates, "-o", str(bag)]
 
 
 def _say(enabled: bool, text: str) -> None:

@@ -22,13 +22,14 @@ from rclpy.utilities import remove_ros_args
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from gpi_ros.core.errors import ConfigError
+from gpi_ros.nodes.executors import EXECUTORS, make_executor  # noqa: F401 (re-exported)
 from gpi_ros.core.scenario import build_plant, weight_matrix
 from gpi_ros.core.validation import check_pd, check_psd
 from plant_sim.models import Plant
 
-#: State and command streams: reliable, and deep enough that a recorder or a slow
+#: State and command streams: reliable, and 10 s deep so that a recorder or a slow
 #: subscriber never loses a 1 kHz sample while it catches up.
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 #: Latched topics (plant_params): late joiners get the last message.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -161,20 +162,6 @@ def to_time(msg_time, seconds: float) -> None:
 def from_time(msg_time) -> float:
     """Seconds of a ``builtin_interfaces/Time``."""
     return msg_time.sec + 1e-9 * msg_time.nanosec
-
-
-EXECUTORS = ("single", "events")
-
-
-def make_executor(kind: str):
-    """``single``: rclpy's SingleThreadedExecutor; ``events``: rclpy.experimental.EventsExecutor."""
-    if kind == "events":
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor()
-    if kind == "single":
-        return rclpy.executors.SingleThreadedExecutor()
-    raise ConfigError("executor", f"expected one of {', '.join(EXECUTORS)}, got {kind!r}")
 
 
 def spin(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:

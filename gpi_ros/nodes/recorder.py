@@ -13,8 +13,8 @@ topic that ever appears (except ``/rosout`` and ``/parameter_events`` unless nam
 QoS per topic, from what its publishers offer when it is first seen: reliable
 unless a publisher is best effort, transient local when every publisher is
 (latched topics such as ``plant_params``: the last message is delivered on
-subscription), volatile otherwise; KEEP_LAST with ``--depth`` (default 1000, one
-second of a 1 kHz stream) so a reliable 1 kHz stream is recorded whole while the
+subscription), volatile otherwise; KEEP_LAST with ``--depth`` (default 10000, ten
+seconds of a 1 kHz stream; a VM stall of the recorder lasts up to ~0.3 s here) so a reliable 1 kHz stream is recorded whole while the
 recorder catches up. A topic seen with subscribers only is subscribed at once
 (reliable, volatile), so DDS matches its publishers the moment they appear; the
 QoS is adapted when they turn out best effort, or latched before anything arrived.
@@ -54,33 +54,20 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.utilities import remove_ros_args
 
+from gpi_ros.nodes.executors import EXECUTORS, make_executor
 from gpi_ros.bag import BagError, BagWriter, qos_record
 
 #: Topics ``--all`` leaves out unless they are named explicitly.
 EXCLUDED_TOPICS = ("/rosout", "/parameter_events")
-#: Default subscription depth: one second of a 1 kHz stream.
-DEFAULT_DEPTH = 1000
-#: ``--executor`` choices (as ``gpi_ros.nodes.common.EXECUTORS``, which this light node does not import:
-#: common pulls in scipy and python-control, seconds of start-up on a loaded machine).
-EXECUTORS = ("events", "single")
-
-
-def make_executor(kind: str):
-    """``events``: rclpy.experimental.EventsExecutor (less CPU per message); ``single``: SingleThreadedExecutor."""
-    if kind == "events":
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor()
-    return SingleThreadedExecutor()
-
-
+#: Default subscription depth: ten seconds of a 1 kHz stream (a stalled recorder catches up losslessly).
+DEFAULT_DEPTH = 10000
 def subscription_qos(publishers: Sequence[TopicEndpointInfo], depth: int = DEFAULT_DEPTH) -> QoSProfile:
     """The QoS that matches every publisher and loses nothing they offer.
 
