@@ -1,0 +1,77 @@
+"""The paper experiment through the real nodes in lockstep equals the offline simulation.
+
+One run for the module (about a minute): `gpi-ros launch config/paper.yaml --fast` with the
+robust GPI, the LQR and the off-policy learner side by side (one plant each, separate OS
+processes over DDS), recorded by the recorder, analysed by `gpi-ros analyze`. Independent
+truth: `gpi-ros sim` on the same scenario (the vectorized offline runner).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from mcap_ros2.reader import read_ros2_messages
+from rosbags.highlevel import AnyReader
+
+from gpi_ros.analysis import analyze
+from gpi_ros.core.metrics import summarize
+from gpi_ros.core.runner import run_scenario
+from gpi_ros.core.scenario import load_scenario
+from gpi_ros.launcher import launch
+from gpi_ros.stack import build_stack
+
+ROOT = Path(__file__).resolve().parents[1]
+CONTROLLERS = ["gpi", "lqr", "offpolicy"]
+DECISIONS = ("update", "restart", "halt")
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    scenario = load_scenario(ROOT / "config" / "paper.yaml")
+    stack = build_stack(scenario, clock_mode="lockstep", controllers=CONTROLLERS, extra_subscribers=1)
+    out = tmp_path_factory.mktemp("paper_lockstep")
+    result = launch(stack, out / "run", record=True, progress=False, timeout=600.0)
+    ros = analyze([result.bag], out / "analysis")
+    offline = summarize(scenario, run_scenario(scenario, CONTROLLERS))
+    return scenario, result, ros, offline
+
+
+def test_every_state_sample_is_recorded_once(run):
+    scenario, result, ros, _ = run
+    expected = scenario.steps  # one sample per period, k = 0 .. 59 999
+    with AnyReader([result.bag]) as reader:
+        for name in CONTROLLERS:
+            conns = [c for c in reader.connections if c.topic == f"/{name}/state"]
+            seqs = [reader.deserialize(raw, c.msgtype).seq for c, _, raw in reader.messages(connections=conns)]
+            assert seqs == list(range(expected)), name
+    # the same bag through the mcap reader: same count
+    mcap_file = next(result.bag.glob("*.mcap"))
+    with open(mcap_file, "rb") as stream:
+        count = sum(1 for m in read_ros2_messages(stream, topics=["/gpi/state"]))
+    assert count == expected
+    assert ros["controllers"]["gpi"]["missing_samples"] == 0
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_cost_per_phase_matches_the_offline_runner(run, name):
+    _, _, ros, offline = run
+    for phase_ros, phase_sim in zip(ros["controllers"][name]["J_phases"], offline["controllers"][name]["J_phases"]):
+        # the plant does not publish the state after the last period: its cost (1 ms) is missing
+        assert phase_ros["J"] == pytest.approx(phase_sim["J"], rel=0.01), (name, phase_ros, phase_sim)
+
+
+@pytest.mark.parametrize("name", ["gpi", "offpolicy"])
+def test_learner_decisions_happen_at_the_same_times(run, name):
+    _, _, ros, offline = run
+    through_ros = [(round(e["t"], 6), e["kind"]) for e in ros["controllers"][name]["events"] if e["kind"] in DECISIONS]
+    in_sim = [(round(e["t"], 6), e["kind"]) for e in offline["controllers"][name]["events"] if e["kind"] in DECISIONS]
+    assert through_ros == in_sim
+    assert ros["controllers"][name]["detection_delay_s"] == pytest.approx(
+        offline["controllers"][name]["detection_delay_s"], abs=1e-6)
+
+
+def test_lockstep_misses_no_period(run):
+    _, _, ros, _ = run
+    for name in CONTROLLERS:
+        assert ros["controllers"][name]["missed_periods"] == 0, name
