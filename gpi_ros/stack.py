@@ -174,6 +174,9 @@ def _plant_node(scenario: Scenario, ns: str, selected: str, known: list[str], cl
         "publish_clock": clock_mode == "lockstep",
     }
     params.update(_plant_parameters(scenario.plant_config, "plant"))
+    if scenario.sensor.active:
+        params.update({"sensor.noise_std": float(scenario.sensor.noise_std),
+                       "sensor.drop_rate": float(scenario.sensor.drop_rate), "sensor.seed": int(scenario.sensor.seed)})
     return NodeSpec("plant_sim", ns, "plant_sim", params)
 
 

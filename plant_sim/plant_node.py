@@ -32,6 +32,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 from gpi_ros.core.errors import ConfigError
+from gpi_ros.core.sensor import SensorModel
 from gpi_ros.nodes.common import (flat_matrix, declare_stream_qos, LATCHED_QOS, accepted, declare, declare_cost, declare_plant, rejected,
                                   spin, to_time)
 from gpi_ros.core.validation import as_vector, positive
@@ -116,9 +117,11 @@ class PlantSimNode(Node):
                                 read_only=True)
         x0 = declare(self, "x0", [0.1] + [0.0] * (plant.n - 1), "initial and default reset state", read_only=True)
         selected = declare(self, "controller", "", "initially selected controller (ForceCommand.source)")
-        failsafe_timeout = declare(self, "failsafe.timeout", 0.1, "wall seconds without a command from the selected "
+        failsafe_timeout = declare(self, "failsafe.timeout", 0.25, "wall seconds without a command from the selected "
                                    "controller after which the plant applies its damping law; 0 = never",
                                    read_only=True)
+        latch = declare(self, "failsafe.latch", False, "stay in fail-safe until select_controller is called "
+                        "(default: leave it when the selected controller answers again)", read_only=True)
         damping = declare(self, "failsafe.damping", 4.0, "mass_spring: fail-safe force -c * velocity on each "
                           "actuated mass (eq. 36: c = 4)", read_only=True)
         gain = declare(self, "failsafe.gain", Parameter.Type.DOUBLE_ARRAY, "fail-safe gain K_fs (m*n row-major, "
@@ -126,11 +129,19 @@ class PlantSimNode(Node):
         u_max = declare(self, "u_max", Parameter.Type.DOUBLE_ARRAY, "actuator limits |u_i| <= u_max[i] (one value "
                         "for all inputs, or m values); default: none", read_only=True)
         positive(failsafe_timeout, "failsafe.timeout", allow_zero=True)
+        self.sensor = SensorModel(
+            noise_std=declare(self, "sensor.noise_std", 0.0, "standard deviation of the noise added to the "
+                              "published state (the plant keeps the true state)", read_only=True),
+            drop_rate=declare(self, "sensor.drop_rate", 0.0, "probability that a sample is not published "
+                              "(seeded, deterministic per sample)", read_only=True),
+            seed=declare(self, "sensor.seed", 0, "seed of the sensor model", read_only=True))
+        self.dropped = 0
+        self._cost_since_published = 0.0
         self.sim = PlantSimulator(plant, as_vector(x0, "x0", plant.n), rate, Q, R, selected=selected,
                                   failsafe_gain=(flat_matrix(gain, "failsafe.gain", plant.m, plant.n) if gain
                                                  else damping_gain(plant, positive(damping, "failsafe.damping",
                                                                                    allow_zero=True))),
-                                  failsafe_timeout=failsafe_timeout,
+                                  failsafe_timeout=failsafe_timeout, failsafe_latch=bool(latch),
                                   u_max=as_vector(u_max, "u_max") if u_max else None)
 
         qos = declare_stream_qos(self)
@@ -193,19 +204,31 @@ class PlantSimNode(Node):
                 with open(self.stats_file, "w") as out:
                     json.dump(stats, out, indent=2)
             return
-        sample, changed = self.sim.step(time.time())
-        if changed:
-            self._publish_params(sample.t)
-        self._publish(sample)
+        while True:
+            sample, changed = self.sim.step(time.time())
+            if changed:
+                self._publish_params(sample.t)
+            if self._publish(sample) or self.mode != "lockstep":
+                return
+            # lockstep: a dropped sample gets no answer, so the next period follows at once
+            if self.duration > 0 and self.sim.seq + 1 >= round(self.duration * self.sim.rate_hz):
+                return self._step()
 
-    def _publish(self, sample: Sample) -> None:
+    def _publish(self, sample: Sample) -> bool:
+        """Publish ``sample`` as the sensor measures it; False when the sensor model drops it."""
+        measured = self.sensor.measure(sample.x, sample.seq)
+        self._cost_since_published += sample.step_cost
+        if measured is None:
+            self.dropped += 1
+            return False
         m = self._msg
         to_time(m.header.stamp, sample.t)
         m.seq = sample.seq
-        m.x = sample.x.tolist()
+        m.x = measured.tolist()
         m.u_applied = sample.u_applied.tolist()
         m.controller = sample.controller
-        m.step_cost = sample.step_cost
+        m.step_cost = self._cost_since_published  # includes the periods of dropped samples
+        self._cost_since_published = 0.0
         m.revision = sample.revision
         m.flags = sample.flags
         m.command_latency = sample.command_latency
@@ -221,6 +244,7 @@ class PlantSimNode(Node):
         self._published_mono = time.monotonic()
         self.state_pub.publish(m)
         self.timing.record(self._published_mono, sample.command_latency)
+        return True
 
     def _publish_params(self, t: float) -> None:
         msg = PlantParams()

@@ -95,6 +95,7 @@ class PlantSimulator:
     selected: str = ""
     failsafe_gain: np.ndarray | None = None
     failsafe_timeout: float = 0.0
+    failsafe_latch: bool = False
     u_max: np.ndarray | None = None
     nominal: Plant = field(init=False)
     seq: int = field(init=False, default=0)
@@ -213,7 +214,8 @@ class PlantSimulator:
 
         ``now`` is the wall-clock time of the step (s): for the latency record and the
         fail-safe timeout. In fail-safe the plant applies ``u = -K_fs x`` (the damping law)
-        until a controller is selected again; every applied force is clipped to ``u_max``.
+        until the selected controller answers a sample again (or, with ``failsafe_latch``, until
+        a controller is selected again); every applied force is clipped to ``u_max``.
         """
         cmd = self.awaited_command()
         flags = 0
@@ -232,6 +234,9 @@ class PlantSimulator:
                 self._u_held = held.u  # hold the latest command of the selected source
             elif not self.selected:
                 self._u_held = np.zeros(self.plant.m)
+        if cmd is not None and self.failsafe_active and not self.failsafe_latch:
+            self.failsafe_active = False  # the selected controller answers again: it drives again
+            self._switched = True
         if cmd is None and not self.failsafe_active and self.failsafe_timeout > 0 and self.selected:
             last = self._latest.get(self.selected)
             silent_since = self._selected_at if last is None else max(last.received, self._selected_at)

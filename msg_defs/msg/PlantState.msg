@@ -12,7 +12,8 @@ std_msgs/Header header
 # Period index k (0 = initial state after start or reset).
 uint64 seq
 
-# State x(t_k), in the ordering of the plant model (mass_spring: [x1, v1, x2, v2, ...]).
+# State x(t_k) as measured (sensor.* parameters: noise; the plant keeps the true state),
+# in the ordering of the plant model (mass_spring: [x1, v1, x2, v2, ...]).
 float64[] x
 
 # Force applied over [t_{k-1}, t_k) after saturation (N); length m.
@@ -24,8 +25,9 @@ float64[] u_applied
 string controller
 string SOURCE_FAILSAFE=failsafe
 
-# Exact integral of x'Qx + u'Ru over [t_{k-1}, t_k) under the zero-order hold,
-# with the plant's cost weights (parameters cost.Q, cost.R). For analysis only.
+# Exact integral of x'Qx + u'Ru under the zero-order hold since the previously published
+# sample (over [t_{k-1}, t_k) unless the sensor model dropped samples in between), with the
+# plant's cost weights (parameters cost.q, cost.r) and the true state. For analysis only.
 float64 step_cost
 
 # Revision of the plant parameters: incremented at every damage injection or
