@@ -177,9 +177,9 @@ class GpiControllerNode(Node):
         cmd.u = u_next.tolist()
         self.command_pub.publish(cmd)
         for event in events:  # after the command: diagnostics never delay control
-            self._publish_status(msg, event.kind, event)
             if event.kind == "update" and self.weights_file and self.learner_type == "gpi":
-                save_weights(self.weights_file, event)
+                save_weights(self.weights_file, event)  # saved before it is announced
+            self._publish_status(msg, event.kind, event)
         if t >= self._next_status:
             self._next_status = t + self.status_period
             self._publish_status(msg, GpiStatus.EVENT_STATUS, None)

@@ -1,0 +1,124 @@
+"""Fault injection into real node processes: the measurements behind docs/reliability.md.
+
+Used by ``test/test_ros_faults.py`` (asserts) and ``bench/faults.py`` (prints the table).
+Every process is started and stopped by a :class:`~gpi_ros.process.ProcessGroup`; every wait
+has a deadline.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from gpi_ros.nodes.common import STREAM_QOS
+from gpi_ros.process import ProcessGroup
+from gpi_ros.services import call_service
+from gpi_ros_interfaces.msg import PlantState
+from gpi_ros_interfaces.srv import SelectController
+
+
+@dataclass
+class TakeoverTrial:
+    """One kill of the active controller."""
+
+    controller: str
+    delay_s: float        # SIGKILL sent -> first sample published in fail-safe (plant's clock)
+    failsafe_source: str  # PlantState.controller of that sample
+
+
+class _Listener:
+    """A small node in its own context that keeps the latest states of one plant."""
+
+    def __init__(self, ns: str) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("fault_probe", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.states: list[PlantState] = []
+        self.node.create_subscription(PlantState, f"{ns}/state", self.states.append, STREAM_QOS)
+
+    def spin_until(self, condition, timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"timed out after {timeout:g} s waiting for {what}")
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def measure_failsafe_takeover(trials: int, log_dir: Path, failsafe_timeout: float = 0.02,
+                              rate_hz: float = 1000.0) -> list[TakeoverTrial]:
+    """Kill the active controller ``trials`` times; how long until the plant applies its damping law?
+
+    A realtime plant (``failsafe.timeout`` = ``failsafe_timeout``) runs for the whole measurement;
+    for each trial a fresh ``lqr_controller`` named ``c<i>`` is started and selected, and once
+    it drives the plant it is killed with SIGKILL (a crash: no goodbye). The delay is the
+    plant's publish stamp of the first fail-safe sample minus the time the signal was sent.
+    """
+    ns = "/faults"
+    group = ProcessGroup(log_dir)
+    listener = _Listener(ns)
+    results: list[TakeoverTrial] = []
+    try:
+        group.start_node("plant", "plant_sim", ["-r", f"__ns:={ns}", "-p", f"rate_hz:={rate_hz}",
+                                                "-p", f"failsafe.timeout:={failsafe_timeout}",
+                                                "-p", "min_controllers:=0", "-p", "min_subscribers:=1"])
+        listener.spin_until(lambda: len(listener.states) > 10, 30.0, "plant states")
+        for i in range(trials):
+            name = f"c{i}"
+            controller = group.start_node(name, "lqr_controller", ["-r", f"__ns:={ns}", "-r", f"__node:={name}",
+                                                                   "-p", f"name:={name}"])
+            request = SelectController.Request(name=name)
+            reply = call_service(listener.executor, listener.node, SelectController, f"{ns}/select_controller",
+                                 request, timeout=20.0)
+            if not reply.ok:
+                raise RuntimeError(f"select {name} refused: {reply.message}")
+            listener.spin_until(lambda: listener.states[-1].controller == name
+                                and not listener.states[-1].flags & PlantState.FLAG_FAILSAFE, 30.0, f"{name} driving")
+            listener.states.clear()
+            killed_at = time.time()
+            os.kill(controller.pid, signal.SIGKILL)
+            listener.spin_until(lambda: any(s.flags & PlantState.FLAG_FAILSAFE for s in listener.states), 10.0,
+                                "fail-safe")
+            first = next(s for s in listener.states if s.flags & PlantState.FLAG_FAILSAFE)
+            published = first.publish_stamp.sec + 1e-9 * first.publish_stamp.nanosec
+            results.append(TakeoverTrial(name, published - killed_at, first.controller))
+            controller.popen.wait(timeout=5.0)
+    finally:
+        listener.close()
+        group.stop()
+    return results
+
+
+def measure_shutdown(executable: str, sig: int, log_dir: Path, args: list[str] | None = None) -> tuple[float, int]:
+    """Start ``executable`` (with non-ROS ``args``), let it run, send ``sig``; returns
+    (seconds until it exited, exit code)."""
+    group = ProcessGroup(log_dir)
+    listener = _Listener("/shutdown_probe")
+    try:
+        proc = group.start_node(executable, executable, args=args or [])
+        # up = its node is on the graph (signal handlers installed, executor spinning)
+        listener.spin_until(lambda: not proc.running() or executable in
+                            [name for name, _ in listener.node.get_node_names_and_namespaces()], 60.0,
+                            f"{executable} on the ROS graph")
+        time.sleep(0.5)
+        if not proc.running():
+            raise RuntimeError(f"{executable} exited early:\n{proc.log()}")
+        sent = time.monotonic()
+        os.kill(proc.pid, sig)
+        code = proc.popen.wait(timeout=10.0)
+        return time.monotonic() - sent, code
+    finally:
+        listener.close()
+        group.stop()
