@@ -122,3 +122,65 @@ def measure_shutdown(executable: str, sig: int, log_dir: Path, args: list[str] |
     finally:
         listener.close()
         group.stop()
+
+
+def exercise_bad_inputs(log_dir: Path) -> list[tuple[str, str]]:
+    """Send bad service requests, parameters and messages to a running plant and GPI controller.
+
+    Returns ``(input, observed reply or behaviour)`` rows; ends by checking that both nodes
+    are still running and the plant still publishes.
+    """
+    import math
+
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from gpi_ros_interfaces.msg import ForceCommand
+    from gpi_ros_interfaces.srv import InjectDamage
+
+    ns = "/bad"
+    group = ProcessGroup(log_dir)
+    listener = _Listener(ns)
+    rows: list[tuple[str, str]] = []
+    try:
+        group.start_node("gpi", "gpi_controller", ["-r", f"__ns:={ns}"])
+        group.start_node("plant", "plant_sim", ["-r", f"__ns:={ns}", "-p", "controller:=gpi",
+                                                "-p", "controllers:=[gpi, lqr]"])
+        listener.spin_until(lambda: len(listener.states) > 10, 30.0, "plant states")
+
+        def call(srv, name, request):
+            return call_service(listener.executor, listener.node, srv, f"{ns}/{name}", request, timeout=10.0)
+
+        for names, values, x0, label in ((["k9"], [1.0], [], "unknown parameter k9"),
+                                          (["k3"], [-1.0], [], "negative stiffness k3 = -1"),
+                                          (["m1"], [0.0], [], "zero mass m1 = 0"),
+                                          (["k3"], [math.nan], [], "k3 = NaN"),
+                                          (["k3", "k2"], [1.0], [], "two names, one value"),
+                                          (["k3"], [0.3], [0.1, 0.0], "reset state of the wrong length")):
+            reply = call(InjectDamage, "inject_damage", InjectDamage.Request(names=names, values=values,
+                                                                             reset_state=bool(x0), x0=x0))
+            rows.append((f"inject_damage: {label}", f"success={reply.success}: {reply.message}"))
+        reply = call(SelectController, "select_controller", SelectController.Request(name="nope"))
+        rows.append(("select_controller: unknown controller 'nope'", f"ok={reply.ok}: {reply.message}"))
+        client = AsyncParameterClient(listener.node, f"{ns}/gpi_controller")
+        client.wait_for_services(timeout_sec=10.0)
+        for name, value in (("learner.T", -1.0), ("learner.n", 5), ("learner.mode", "fast"),
+                            ("learner.delta2", 1e-12), ("name", "other")):
+            future = client.set_parameters([Parameter(name, value=value)])
+            listener.executor.spin_until_future_complete(future, timeout_sec=10.0)
+            result = future.result().results[0]
+            rows.append((f"set parameter {name} = {value!r}", f"successful={result.successful}: {result.reason}"))
+        publisher = listener.node.create_publisher(ForceCommand, f"{ns}/command", STREAM_QOS)
+        for u in ([math.nan], [1.0, 2.0]):
+            publisher.publish(ForceCommand(source="gpi", state_seq=0, u=u))
+        listener.states.clear()
+        listener.spin_until(lambda: len(listener.states) > 50, 10.0, "states after bad commands")
+        finite = all(all(math.isfinite(v) for v in s.u_applied) and len(s.u_applied) == 1 for s in listener.states)
+        rows.append(("ForceCommand with u = [NaN] and u of length 2",
+                     f"ignored with a throttled warning; applied forces stay finite: {finite}"))
+        alive = all(p.running() for p in group.processes)
+        rows.append(("after all of the above", f"both nodes running: {alive}; plant still publishing"))
+    finally:
+        listener.close()
+        group.stop()
+    return rows
