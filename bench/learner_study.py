@@ -6,7 +6,9 @@ prints three tables:
 1. settings study: window length T, sub-intervals n, sweeps, delta2 -> nominal gain error at
    30 s, detection delay, J[30,60], final gain error, windows refused;
 2. the literal algorithm's post-damage decisions (residuals against delta2);
-3. the robust detector's normalized sub-interval residual around the damage.
+3. the robust detector's normalized sub-interval residual around the damage;
+4. detection without a state reset, and the literal rows' zero-order-hold bias;
+5. learning through a noisy, lossy sensor (config/noisy.yaml), setting by setting.
 
 Usage: .venv/bin/python bench/learner_study.py
 """
@@ -114,6 +116,38 @@ def extras(source: dict) -> list[str]:
     return rows
 
 
+NOISY = Path(__file__).resolve().parents[1] / "config" / "noisy.yaml"
+NOISE_VARIANTS = [
+    ("recommended settings (no noise handling)", {"T": 3.3, "n": 30, "delta2": 0.1, "detect_consecutive": 2,
+                                                  "memory": 1, "monotone_tol": 1e-6, "filter_tau": 0.0,
+                                                  "probing": {"kind": "none"}}),
+    ("+ prefilter tau = 0.1 s", {"T": 3.3, "n": 30, "delta2": 0.1, "detect_consecutive": 2, "memory": 1,
+                                 "monotone_tol": 1e-6, "probing": {"kind": "none"}}),
+    ("+ probing 0.2 N for 12 s, T = 4 s", {"delta2": 0.1, "detect_consecutive": 2, "memory": 1, "monotone_tol": 1e-6}),
+    ("+ detection 0.3 on 3 sub-intervals", {"memory": 1, "monotone_tol": 1e-6}),
+    ("+ memory 6 windows, sweeps stop at a 1 % value rise (config/noisy.yaml)", {}),
+]
+
+
+def noise_table() -> list[str]:
+    import yaml
+
+    source = yaml.safe_load(NOISY.read_text())
+    rows = ["| variant (sigma = 1e-4, 10 % dropped) | gain err at 30 s | J[0,30] | J[30,60] | stable | detection |",
+            "|---|---|---|---|---|---|"]
+    for label, overrides in NOISE_VARIANTS:
+        data = copy.deepcopy(source)
+        data["controllers"] = {"gpi": {**data["controllers"]["gpi"], **overrides}}
+        scenario = parse_scenario(data)
+        traj = simulate(scenario, build_controller(scenario.controller("gpi"), scenario), "gpi")
+        s = summarize(scenario, {"gpi": traj})["controllers"]["gpi"]
+        delay = s["detection_delay_s"][0]
+        rows.append(f"| {label} | {100 * s['gain_error'][0]:.3g} % | {s['J_phases'][0]['J']:.4g} | "
+                    f"{s['J_phases'][1]['J']:.4g} | {' / '.join('yes' if v else 'NO' for v in s['stable'])} | "
+                    f"{'-' if delay is None else f'{delay:.2f} s'} |")
+    return rows
+
+
 def main() -> int:
     import yaml
 
@@ -127,6 +161,8 @@ def main() -> int:
     print("\n".join(detector_trace(source)))
     print("\n## 4. Detection without reset; literal rows under the zero-order hold\n")
     print("\n".join(extras(source)))
+    print("\n## 5. Noisy, lossy sensor (config/noisy.yaml): what each setting adds\n")
+    print("\n".join(noise_table()))
     return 0
 
 
