@@ -148,6 +148,22 @@ def noise_table() -> list[str]:
     return rows
 
 
+def noise_seeds() -> list[str]:
+    import yaml
+
+    source = yaml.safe_load(NOISY.read_text())
+    rows = ["| sensor seed | gain err at 30 s | gain err at 60 s | stable |", "|---|---|---|---|"]
+    for seed in range(1, 6):
+        data = copy.deepcopy(source)
+        data["sensor"]["seed"] = seed
+        scenario = parse_scenario(data)
+        traj = simulate(scenario, build_controller(scenario.controller("gpi"), scenario), "gpi")
+        s = summarize(scenario, {"gpi": traj})["controllers"]["gpi"]
+        rows.append(f"| {seed} | {100 * s['gain_error'][0]:.3g} % | {100 * s['gain_error'][1]:.3g} % | "
+                    f"{' / '.join('yes' if v else 'NO' for v in s['stable'])} |")
+    return rows
+
+
 def main() -> int:
     import yaml
 
@@ -163,6 +179,8 @@ def main() -> int:
     print("\n".join(extras(source)))
     print("\n## 5. Noisy, lossy sensor (config/noisy.yaml): what each setting adds\n")
     print("\n".join(noise_table()))
+    print("\nconfig/noisy.yaml over sensor seeds:\n")
+    print("\n".join(noise_seeds()))
     return 0
 
 
