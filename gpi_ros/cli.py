@@ -86,7 +86,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from gpi_ros.analysis import analyze
+    from gpi_ros.analysis import analyze, format_tables
     from gpi_ros.launcher import launch
 
     args.layout, args.namespace, args.select = "side_by_side", "/plant", None
@@ -100,7 +100,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
           f"{stack.clock_mode}), output in {out}", file=sys.stderr)
     result = launch(stack, out)
     print(f"run finished in {result.wall_time:.1f} s wall; analysing {result.bag}", file=sys.stderr)
-    analyze([result.bag], out / "analysis")
+    summary = analyze([result.bag], out / "analysis")
+    print(f"\n{stack.scenario.name} through ROS 2 ({stack.clock_mode}): cost J per phase, recorded in {result.bag}\n")
+    print(format_tables(summary))
+    print(f"\nfigures and summary.md in {out / 'analysis'}; offline reference: gpi-ros sim {args.scenario} --out DIR")
     return 0
 
 
