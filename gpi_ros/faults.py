@@ -84,8 +84,9 @@ def measure_failsafe_takeover(trials: int, log_dir: Path, failsafe_timeout: floa
                                  request, timeout=20.0)
             if not reply.ok:
                 raise RuntimeError(f"select {name} refused: {reply.message}")
-            listener.spin_until(lambda: listener.states[-1].controller == name
-                                and not listener.states[-1].flags & PlantState.FLAG_FAILSAFE, 30.0, f"{name} driving")
+            listener.states.clear()
+            listener.spin_until(lambda: any(s.controller == name and not s.flags & PlantState.FLAG_FAILSAFE
+                                            for s in listener.states[-50:]), 60.0, f"{name} driving")
             listener.states.clear()
             killed_at = time.time()
             os.kill(controller.pid, signal.SIGKILL)
