@@ -10,15 +10,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
 
-import rclpy
-import yaml
-from rclpy.executors import ExternalShutdownException
+import importlib
 
-from gpi_ros.core.errors import ConfigError
-from gpi_ros.nodes.executors import EXECUTORS, make_executor
+import yaml
+
+from gpi_ros.nodes.common import serve
+from gpi_ros.nodes.executors import EXECUTORS
 
 NODE_CLASSES = {
     "plant_sim": ("plant_sim.plant_node", "PlantSimNode"),
@@ -35,35 +34,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--executor", choices=EXECUTORS, default=os.environ.get("GPI_ROS_EXECUTOR", "events"))
     args = parser.parse_args(argv)
     spec = yaml.safe_load(Path(args.stack).read_text())
-    import importlib
 
-    from plant_sim.plant_node import run_plants
-
-    rclpy.init()
-    nodes = []
-    try:
-        executor = make_executor(args.executor)
+    def make_nodes() -> list:
+        nodes = []
         for entry in spec["nodes"]:
             module, cls = NODE_CLASSES[entry["executable"]]
             node_class = getattr(importlib.import_module(module), cls)
             nodes.append(node_class(cli_args=["--ros-args", *entry["ros_args"]]))
-            executor.add_node(nodes[-1])
-        plants = [n for n in nodes if hasattr(n, "run")]
-        if plants:
-            run_plants(executor, plants)
-        else:
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        return nodes
+
+    return serve(make_nodes, args.executor)
 
 
 if __name__ == "__main__":

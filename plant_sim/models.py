@@ -20,7 +20,7 @@ from typing import Callable, Mapping, Protocol
 import numpy as np
 
 from gpi_ros.core.errors import ConfigError
-from gpi_ros.core.validation import as_matrix, as_vector, check_finite, positive
+from gpi_ros.core.validation import as_matrix, as_vector, check_finite, finite, positive
 
 from .zoh import ZohStep, discretize
 
@@ -109,7 +109,7 @@ class LinearPlant:
             i, j = int(match.group(2)) - 1, int(match.group(3)) - 1
             if not (0 <= i < target.shape[0] and 0 <= j < target.shape[1]):
                 raise ConfigError(name, f"index out of range for a matrix of shape {target.shape}")
-            target[i, j] = _finite(value, name)
+            target[i, j] = finite(value, name)
         return LinearPlant(A, B)
 
 
@@ -117,16 +117,6 @@ class LinearPlant:
 def _cached_zoh(A: bytes, B: bytes, n: int, m: int, dt: float, Q: bytes, R: bytes) -> ZohStep:
     return discretize(np.frombuffer(A).reshape(n, n), np.frombuffer(B).reshape(n, m), dt,
                       np.frombuffer(Q).reshape(n, n), np.frombuffer(R).reshape(m, m))
-
-
-def _finite(value: float, name: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(name, f"expected a number, got {value!r}") from exc
-    if not np.isfinite(x):
-        raise ConfigError(name, f"expected a finite number, got {x}")
-    return x
 
 
 class MassSpringChain(LinearPlant):
@@ -199,7 +189,7 @@ class MassSpringChain(LinearPlant):
             if match is None or not 0 <= index < target.shape[0]:
                 known = ", ".join(self.parameters)
                 raise ConfigError(str(name), f"unknown parameter; this plant has {known}")
-            target[index] = _finite(value, str(name))
+            target[index] = finite(value, str(name))
         try:
             return MassSpringChain(masses, springs, self.actuated)
         except ConfigError as exc:
@@ -246,7 +236,7 @@ class NonlinearPlant:
         if unknown:
             raise ConfigError(sorted(unknown)[0], f"unknown parameter; this plant has {', '.join(self.params) or 'none'}")
         merged = dict(self.params)
-        merged.update({k: _finite(v, k) for k, v in updates.items()})
+        merged.update({k: finite(v, k) for k, v in updates.items()})
         return NonlinearPlant(self.f, self.g, self.n, self.m, self.substeps, merged)
 
     def _rhs(self, x: np.ndarray, u: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, float]:

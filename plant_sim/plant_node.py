@@ -181,9 +181,10 @@ class PlantSimNode(Node):
         to_time(msg.clock, self.sim.t)
         self.progress_pub.publish(msg)
 
-    def run(self, executor) -> None:
-        """This plant's loop (see :func:`run_plants`)."""
-        run_plants(executor, [self])
+    @staticmethod
+    def run_group(executor, plants: list["PlantSimNode"]) -> None:
+        """The loop of one or more plants sharing an executor (see :func:`run_plants`)."""
+        run_plants(executor, plants)
 
     def _on_lockstep_watchdog(self) -> None:
         """Lockstep: step without the command once ``lockstep_timeout`` s have passed since the last sample."""

@@ -85,8 +85,8 @@ def check_pd(M: np.ndarray, name: str) -> None:
         raise ConfigError(name, f"expected a positive definite matrix, smallest eigenvalue {low:.3g}")
 
 
-def positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
-    """Return ``value`` as a finite float that is > 0 (or >= 0 with ``allow_zero``)."""
+def finite(value: Any, name: str) -> float:
+    """Return ``value`` as a finite float (booleans are not numbers)."""
     if isinstance(value, (bool, np.bool_)):
         raise ConfigError(name, f"expected a number, got {value!r}")
     try:
@@ -95,6 +95,12 @@ def positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
         raise ConfigError(name, f"expected a number, got {value!r}") from exc
     if not np.isfinite(x):
         raise NotFiniteError(name, f"expected a finite number, got {x}")
+    return x
+
+
+def positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
+    """Return ``value`` as a finite float that is > 0 (or >= 0 with ``allow_zero``)."""
+    x = finite(value, name)
     if x < 0.0 or (x == 0.0 and not allow_zero):
         raise ConfigError(name, f"expected a number {'>=' if allow_zero else '>'} 0, got {x:g}")
     return x

@@ -164,29 +164,25 @@ def from_time(msg_time) -> float:
     return msg_time.sec + 1e-9 * msg_time.nanosec
 
 
-def spin(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """``rclpy.init``, build the node, spin until shutdown; a clean exit on Ctrl-C / SIGTERM.
+def serve(make_nodes: Callable[[], list[Node]], executor_kind: str, init_args: Sequence[str] | None = None) -> int:
+    """``rclpy.init``, build the nodes, spin them on one executor until shutdown; 0 on a clean exit.
 
-    Non-ROS arguments: ``--executor single|events`` (default: the environment variable
-    ``GPI_ROS_EXECUTOR``, else ``events``, the faster one measured in docs/benchmarks.md). A node with a ``run(executor)`` method (the plant's
-    fixed-rate loop) drives the executor itself; others are spun with ``spin_once`` until
-    shutdown. A node that cannot start because of a bad parameter prints the error and exits 2.
+    Nodes with a ``run_group(executor, nodes)`` static method (the plants' fixed-rate loop)
+    drive the executor themselves; others are spun with ``spin_once`` until shutdown. Ctrl-C and
+    SIGTERM end it cleanly; a node that cannot start because of a bad parameter prints the error
+    and gives exit code 2.
     """
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    argv = list(sys.argv if args is None else args)
-    parser = argparse.ArgumentParser(prog=os.path.basename(argv[0]) if argv else "node")
-    parser.add_argument("--executor", choices=EXECUTORS, default=os.environ.get("GPI_ROS_EXECUTOR", "events"),
-                        help="rclpy executor (events: rclpy.experimental.EventsExecutor)")
-    options = parser.parse_args(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
-    node = None
+    rclpy.init(args=init_args)
+    nodes: list[Node] = []
     try:
-        executor = make_executor(options.executor)
-        node = make_node()
-        executor.add_node(node)
-        run = getattr(node, "run", None)
-        if run is not None:
-            run(executor)
+        executor = make_executor(executor_kind)
+        nodes = make_nodes()
+        for node in nodes:
+            executor.add_node(node)
+        loops = [node for node in nodes if hasattr(node, "run_group")]
+        if loops:
+            type(loops[0]).run_group(executor, loops)
         else:
             while rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)
@@ -196,7 +192,21 @@ def spin(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> in
         print(f"error: {exc}", file=sys.stderr)
         return 2
     finally:
-        if node is not None:
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def spin(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Entry point of one node (``main`` of every node module): :func:`serve` for it alone.
+
+    Non-ROS arguments: ``--executor events|single`` (default: the environment variable
+    ``GPI_ROS_EXECUTOR``, else ``events``, the faster one measured in docs/benchmarks.md).
+    """
+    argv = list(sys.argv if args is None else args)
+    parser = argparse.ArgumentParser(prog=os.path.basename(argv[0]) if argv else "node")
+    parser.add_argument("--executor", choices=EXECUTORS, default=os.environ.get("GPI_ROS_EXECUTOR", "events"),
+                        help="rclpy executor (events: rclpy.experimental.EventsExecutor)")
+    options = parser.parse_args(remove_ros_args(argv)[1:])
+    return serve(lambda: [make_node()], options.executor, argv)
