@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 import scipy
 
+from machine import cpu_model  # noqa: E402  (bench/machine.py)
 from gpi_ros.core.controllers import Controller
 from gpi_ros.core.runner import Trajectory, simulate
 from gpi_ros.core.scenario import Scenario, build_controller, load_scenario
@@ -361,14 +362,7 @@ def profile_decide(scenario: Scenario, name: str, calls: int, lines: int = 20) -
 # ------------------------------------------------------------------ output
 def machine_facts() -> dict[str, Any]:
     """CPU model, cores, Python, numpy/scipy and BLAS, load average now."""
-    model = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    model = cpu_model()
     try:
         blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
         blas_name = f"{blas.get('name', '?')} {blas.get('version', '')}".strip()
