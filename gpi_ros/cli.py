@@ -78,7 +78,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
     run_dir = Path(args.out) if args.out else default_run_dir(stack.scenario.name)
     print(f"launching {len(stack.nodes)} nodes ({stack.layout}, {stack.clock_mode}) into {run_dir}",
           file=sys.stderr)
-    result = launch(stack, run_dir, record=not args.no_record, composed=args.composed, executor_kind=args.executor)
+    result = launch(stack, run_dir, record=not args.no_record, composed=not args.separate, executor_kind=args.executor)
     print(f"finished in {result.wall_time:.1f} s", file=sys.stderr)
     if result.bag is not None:
         print(f"recording: {result.bag}")
@@ -97,8 +97,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
         shutil.rmtree(out)
     print(f"demo: {stack.scenario.name} through ROS 2 ({', '.join(stack.controllers)} side by side, "
-          f"{stack.clock_mode}), output in {out}", file=sys.stderr)
-    result = launch(stack, out)
+          f"{stack.clock_mode}, {'one process per node' if args.separate else 'nodes composed in one process'}), "
+          f"output in {out}", file=sys.stderr)
+    result = launch(stack, out, composed=not args.separate)
     print(f"run finished in {result.wall_time:.1f} s wall; analysing {result.bag}", file=sys.stderr)
     summary = analyze([result.bag], out / "analysis")
     print(f"\n{stack.scenario.name} through ROS 2 ({stack.clock_mode}): cost J per phase, recorded in {result.bag}\n")
@@ -186,8 +187,9 @@ def build_parser() -> argparse.ArgumentParser:
     launch.add_argument("--fast", action="store_true", help="lockstep: deterministic, as fast as possible")
     launch.add_argument("--out", "-o", help="run directory (default runs/<scenario>-<time>)")
     launch.add_argument("--no-record", action="store_true", help="do not record a bag")
-    launch.add_argument("--composed", action="store_true",
-                        help="all nodes in one process on one executor (the recorder stays separate)")
+    launch.add_argument("--separate", action="store_true",
+                        help="one process per node instead of all nodes in one process on one executor "
+                             "(the default, the fastest measured: docs/benchmarks.md)")
     launch.add_argument("--executor", choices=("events", "single"), help="rclpy executor of the nodes "
                         "(default: events)")
     launch.set_defaults(func=_cmd_launch)
@@ -196,6 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("scenario", nargs="?", default="config/paper.yaml", help="scenario (default config/paper.yaml)")
     demo.add_argument("--controllers", default="gpi,lqr", help="controllers side by side (default gpi,lqr)")
     demo.add_argument("--fast", action="store_true", help="lockstep instead of real time")
+    demo.add_argument("--separate", action="store_true", help="one process per node (default: all nodes in one "
+                      "process, the recorder in another)")
     demo.add_argument("--out", "-o", default="runs/demo", help="output directory (default runs/demo)")
     demo.set_defaults(func=_cmd_demo)
 

@@ -259,6 +259,8 @@ class GpiLearner(WindowedLearner):
         self._value_of: np.ndarray | None = None  # W is the value of μ_E with these E; None: no estimate
         self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor,
                                         self.config.noise_sigmas)
+        self._Rinv_Bt = self._Rinv @ self.B.T if self.B is not None else None
+        self._K0_norm = (float(np.linalg.norm(self._Rinv_Bt @ basis.to_matrix(self.W0))) if self._linear else 0.0)
         self._set_gain()
 
     # ------------------------------------------------------------------ policy
@@ -313,7 +315,7 @@ class GpiLearner(WindowedLearner):
         return [self.interrupt(t, "plant state reset: window dropped")]
 
     def _set_gain(self) -> None:
-        self._K = self._Rinv @ self.B.T @ self.basis.to_matrix(self.weights) if self._linear else None
+        self._K = self._Rinv_Bt @ self.basis.to_matrix(self.weights) if self._linear else None
 
     # --------------------------------------------------------------- integrals
     def _input_gradient(self, X: np.ndarray) -> np.ndarray:
@@ -422,21 +424,21 @@ class GpiLearner(WindowedLearner):
         eps = Psi - Phi @ self.weights
         r = float(np.linalg.norm(eps))
         normalized = r / max(float(np.linalg.norm(Psi)), np.finfo(float).tiny)
-        svals = np.linalg.svd(Phi, compute_uv=False)
-        cond = float(svals[0] / svals[-1]) if svals[-1] > 0 else float("inf")
+        W_fit, cond, _ = least_squares(Phi, Psi)
         c = self.config
         if r < c.delta1:
             return self._event(t, HALT, f"||eps|| = {r:.3g} < delta1 = {c.delta1:g}", r, normalized, cond)
         if r > c.delta2:
             return self._restart(t, f"||eps|| = {r:.3g} > delta2 = {c.delta2:g}", r, normalized, cond)
-        self.weights = np.linalg.pinv(Phi) @ Psi
+        self.weights = W_fit  # eq. (27): W = pinv(Phi) Psi
         self.iteration += 1
         self._set_gain()
         return self._event(t, UPDATE, f"W = pinv(Phi) Psi (||eps|| = {r:.3g})", r, normalized, cond, sweeps=1)
 
     def _decide_robust(self, t: float) -> LearnerEvent:
         c = self.config
-        Phi, Psi = _gpi_rows(self._stats, self.weights, recent=self._closed, anchored=c.anchored)
+        first_rows = _gpi_rows(self._stats, self.weights, recent=self._closed, anchored=c.anchored)
+        Phi, Psi = first_rows
         eps = Psi - Phi @ self.weights
         r = float(np.linalg.norm(eps))
         normalized = r / max(float(np.linalg.norm(Psi)), np.finfo(float).tiny)
@@ -447,8 +449,11 @@ class GpiLearner(WindowedLearner):
         accepted: tuple[np.ndarray, np.ndarray, float] | None = None
         problem = ""
         sweeps = 0
-        for _ in range(c.sweeps):
-            Phi, Psi = _gpi_rows(self._stats, E, recent=self._fit_rows, anchored=c.anchored)
+        for sweep in range(c.sweeps):
+            if sweep == 0 and self._fit_rows <= self._closed:  # the rows just built for the halt test
+                Phi, Psi = first_rows
+            else:
+                Phi, Psi = _gpi_rows(self._stats, E, recent=self._fit_rows, anchored=c.anchored)
             W, cond, problem = self._fit(Phi, Psi)
             if not problem:
                 problem = self._implausible(W, None if accepted is None else accepted[0])
@@ -479,8 +484,7 @@ class GpiLearner(WindowedLearner):
         total = float(np.sum(Psi))
         if total < c.min_window_cost:
             return self.weights, float("nan"), f"window cost {total:.3g} < min_window_cost = {c.min_window_cost:g}"
-        W, _, rank, svals = np.linalg.lstsq(Phi, Psi, rcond=None)
-        cond = float(svals[0] / svals[-1]) if svals[-1] > 0 else float("inf")
+        W, cond, rank = least_squares(Phi, Psi)
         if rank < self.L or cond > c.cond_max:
             return W, cond, f"cond(Phi) = {cond:.3g} > cond_max = {c.cond_max:g} (not enough excitation)"
         if not np.all(np.isfinite(W)):
@@ -499,8 +503,8 @@ class GpiLearner(WindowedLearner):
         if not self._linear:
             return ""
         c = self.config
-        K = self._Rinv @ self.B.T @ self.basis.to_matrix(W)
-        reference = max(np.linalg.norm(self._K), np.linalg.norm(self._Rinv @ self.B.T @ self.basis.to_matrix(self.W0)))
+        K = self._Rinv_Bt @ self.basis.to_matrix(W)
+        reference = max(np.linalg.norm(self._K), self._K0_norm)
         if reference > 0 and np.linalg.norm(K) > c.gain_growth_max * reference:  # (no scale when K = K0 = 0)
             return (f"implausible gain |K| = {np.linalg.norm(K):.3g} > gain_growth_max x {reference:.3g} "
                     "(noisy data?)")
@@ -513,7 +517,11 @@ class GpiLearner(WindowedLearner):
 
     def _positive_definite(self, W: np.ndarray) -> bool:
         if isinstance(self.basis, QuadraticBasis):
-            return bool(np.min(np.linalg.eigvalsh(self.basis.to_matrix(W))) > 0.0)
+            try:  # Cholesky exists iff P is positive definite
+                np.linalg.cholesky(self.basis.to_matrix(W))
+                return True
+            except np.linalg.LinAlgError:
+                return False
         S = self._stats
         idx = S.indices(self._fit_rows)
         values = np.concatenate((S.phi_start[idx], S.phi_end[idx])) @ W
@@ -524,6 +532,19 @@ class GpiLearner(WindowedLearner):
         if reset_weights:
             return self._restart(t, reason, float("nan"), float("nan"), float("nan"))
         return self._event(t, REJECTED, reason, float("nan"), float("nan"), float("nan"))
+
+
+def least_squares(Phi: np.ndarray, Psi: np.ndarray) -> tuple[np.ndarray, float, int]:
+    """``W = Φ̂⁺Ψ̂`` (eq. 27) from one SVD, with ``cond(Φ̂)`` and the numerical rank.
+
+    Singular values below ``max(shape) · eps · s_max`` (numpy.linalg.pinv's cutoff) are
+    treated as zero, as the pseudoinverse does.
+    """
+    U, svals, Vt = np.linalg.svd(Phi, full_matrices=False)
+    keep = svals > max(Phi.shape) * np.finfo(float).eps * svals[0]
+    W = Vt[keep].T @ ((U[:, keep].T @ Psi) / svals[keep])
+    cond = float(svals[0] / svals[-1]) if svals[-1] > 0 else float("inf")
+    return W, cond, int(np.count_nonzero(keep))
 
 
 def weights_from_gain(basis: QuadraticBasis, B: np.ndarray, R: np.ndarray, K0: np.ndarray) -> np.ndarray:

@@ -280,7 +280,9 @@ class RowBuffer:
 def cumulative_by_group(values: np.ndarray, groups: np.ndarray) -> np.ndarray:
     """Running sums of ``values`` along axis 0, restarting where ``groups`` changes."""
     total = np.cumsum(values, axis=0)
-    starts = np.flatnonzero(np.r_[True, groups[1:] != groups[:-1]])
+    if groups.size == 0 or groups[0] == groups[-1]:  # one window (groups are non-decreasing)
+        return total
+    starts = np.flatnonzero(np.concatenate(([True], groups[1:] != groups[:-1])))
     base = np.zeros((starts.size, *values.shape[1:]))
     base[1:] = total[starts[1:] - 1]
     return total - np.repeat(base, np.diff(np.r_[starts, groups.size]), axis=0)
