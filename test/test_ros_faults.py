@@ -66,9 +66,9 @@ def test_gpi_controller_restarted_mid_run_resumes_from_saved_weights(tmp_path):
                                                 "-p", "controller:=gpi", "-p", "min_subscribers:=2",
                                                 "-p", "lockstep_timeout:=0.05"])
         probe.spin_until(lambda: any(s.event == GpiStatus.EVENT_UPDATE for s in status), 60.0, what="an update")
-        saved = json.loads(weights.read_text())
         os.kill(first.pid, signal.SIGKILL)
         first.popen.wait(timeout=5.0)
+        saved = json.loads(weights.read_text())  # the last update saved before the crash
         status.clear()
         group.start_node("gpi_2", "gpi_controller", gpi_args + ["-p", "resume:=true"])
         probe.spin_until(lambda: len(status) > 0, 60.0, what="status of the restarted controller")
