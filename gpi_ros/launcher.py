@@ -148,7 +148,7 @@ def recorder_arguments(stack: Stack, bag: Path) -> list[str]:
         if any(spec.executable == "gpi_controller" and spec.namespace == ns for spec in stack.nodes):
             topics.append(f"{ns}/gpi_status")
     gates = [arg for ns in stack.plants for arg in ("--gate", f"{ns}/state")]
-    return [*topics, *gates, "-o", str(bag)]
+    return [*topics, *gates, "--drain", "3.0", "-o", str(bag)]
 
 
 def _say(enabled: bool, text: str) -> None:

@@ -33,6 +33,7 @@ from rosgraph_msgs.msg import Clock
 
 from gpi_ros.core.errors import ConfigError
 from gpi_ros.core.sensor import SensorModel
+from gpi_ros.nodes.executors import ResilientSpinner
 from gpi_ros.nodes.common import (flat_matrix, declare_stream_qos, LATCHED_QOS, accepted, declare, declare_cost, declare_plant, rejected,
                                   spin, to_time)
 from gpi_ros.core.validation import as_vector, positive
@@ -102,6 +103,9 @@ class PlantSimNode(Node):
                                       read_only=True)
         self.wake_margin = declare(self, "wake_margin", 0.0003, "realtime: seconds before a tick at which the "
                                    "loop stops sleeping in the executor and polls (executor wake-up overshoot)",
+                                   read_only=True)
+        self.exit_linger = declare(self, "exit_linger", 1.0, "with exit_when_done: seconds the node keeps "
+                                   "serving after the last sample, so subscribers (a recorder) receive everything",
                                    read_only=True)
         self.stats_file = declare(self, "stats_file", "", "write timing statistics (JSON) here at the end of the "
                                   "run: periods, missed, jitter, latency, CPU", read_only=True)
@@ -341,8 +345,9 @@ def run_plants(executor, plants: list[PlantSimNode]) -> None:
     A tick more than 10 periods late is not caught up: the schedule restarts from now
     (counted in ``overruns``). The loop ends when every plant is done (``exit_when_done``).
     """
+    spin_once = ResilientSpinner(executor, plants[0].get_logger())
     while rclpy.ok() and not all(p._ready() for p in plants):
-        executor.spin_once(timeout_sec=0.01)
+        spin_once(0.01)
     modes = {p.mode for p in plants}
     if len(modes) > 1 or (len({p.sim.dt for p in plants}) > 1 and "realtime" in modes):
         raise ConfigError("clock_mode", "plants sharing a process need the same clock mode and rate")
@@ -352,11 +357,17 @@ def run_plants(executor, plants: list[PlantSimNode]) -> None:
     def done() -> bool:
         return all(p._finished and p.exit_when_done for p in plants)
 
+    def linger() -> None:  # let the subscribers take what is still in flight before the writers go
+        end = time.monotonic() + max(p.exit_linger for p in plants)
+        while rclpy.ok() and time.monotonic() < end:
+            spin_once(0.01)
+
     if plants[0].mode == "lockstep":
         while rclpy.ok() and not done():
-            executor.spin_once(timeout_sec=0.002)
+            spin_once(0.002)
             for plant in plants:
                 plant._on_lockstep_watchdog()
+        linger()
         return
     dt = plants[0].sim.dt
     margin = min(plants[0].wake_margin, 0.5 * dt)
@@ -364,10 +375,10 @@ def run_plants(executor, plants: list[PlantSimNode]) -> None:
     while rclpy.ok() and not done():
         remaining = next_tick - time.monotonic()
         if remaining > margin:
-            executor.spin_once(timeout_sec=remaining - margin)
+            spin_once(remaining - margin)
             continue
         if remaining > 0:
-            executor.spin_once(timeout_sec=0.0)
+            spin_once(0.0)
             continue
         for plant in plants:
             if not plant._finished:
@@ -377,6 +388,8 @@ def run_plants(executor, plants: list[PlantSimNode]) -> None:
             for plant in plants:
                 plant.overruns += 1
             next_tick = time.monotonic() + dt
+    if done():
+        linger()
 
 
 def main(args=None) -> int:

@@ -22,7 +22,7 @@ from rclpy.utilities import remove_ros_args
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from gpi_ros.core.errors import ConfigError
-from gpi_ros.nodes.executors import EXECUTORS, make_executor  # noqa: F401 (re-exported)
+from gpi_ros.nodes.executors import EXECUTORS, ResilientSpinner, make_executor  # noqa: F401 (re-exported)
 from gpi_ros.core.scenario import build_plant, weight_matrix
 from gpi_ros.core.validation import check_pd, check_psd
 from plant_sim.models import Plant
@@ -184,8 +184,9 @@ def serve(make_nodes: Callable[[], list[Node]], executor_kind: str, init_args: S
         if loops:
             type(loops[0]).run_group(executor, loops)
         else:
+            spin_once = ResilientSpinner(executor, nodes[0].get_logger() if nodes else None)
             while rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
+                spin_once(0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigError as exc:
