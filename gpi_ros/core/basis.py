@@ -44,6 +44,11 @@ class QuadraticBasis:
         self.rows, self.cols = np.triu_indices(self.n)
         self.L = self.rows.shape[0]
         self._diagonal = self.rows == self.cols
+        # P.ravel() = W @ _to_P: weight j fills P[i, k] and P[k, i] (halved off the diagonal)
+        self._to_P = np.zeros((self.L, self.n * self.n))
+        terms = np.arange(self.L)
+        self._to_P[terms, self.rows * self.n + self.cols] = np.where(self._diagonal, 1.0, 0.5)
+        self._to_P[terms, self.cols * self.n + self.rows] = np.where(self._diagonal, 1.0, 0.5)
 
     def features(self, X: np.ndarray) -> np.ndarray:
         X = np.atleast_2d(X)
@@ -63,11 +68,7 @@ class QuadraticBasis:
         W = np.asarray(W, float)
         if W.shape != (self.L,):
             raise ConfigError("weights", f"expected {self.L} weights, got shape {W.shape}")
-        P = np.zeros((self.n, self.n))
-        half = np.where(self._diagonal, W, 0.5 * W)
-        P[self.rows, self.cols] = half
-        P[self.cols, self.rows] = half
-        return P
+        return (W @ self._to_P).reshape(self.n, self.n)
 
     def from_matrix(self, P: np.ndarray) -> np.ndarray:
         """Weights ``W`` with ``W'φ(x) = x'Px`` (``P`` is symmetrized first)."""

@@ -181,12 +181,12 @@ class OffPolicyLearner(WindowedLearner):
         S.Iux[S.ptr] += (U * (0.5 * dt)[:, None]).T @ (Xall[:-1] + Xall[1:])
         S.Iuu[S.ptr] += (U * dt[:, None]).T @ U
 
-    def _equations(self, K: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _equations(self, K: np.ndarray, idx: slice | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Stacked equations ``A z = b`` of the rows ``idx`` for the evaluated gain ``K`` (anchored)."""
         S = self._rows
         dphi = S.phi_start[idx] - S.phi_end[idx]
         Ixx, Iux = S.Ixx[idx], S.Iux[idx]
-        coupling = 2.0 * np.einsum("ij,kjn->kin", self.R, Iux + K @ Ixx).reshape(idx.size, -1)
+        coupling = 2.0 * np.einsum("ij,kjn->kin", self.R, Iux + K @ Ixx).reshape(dphi.shape[0], -1)
         A = np.concatenate((dphi, coupling), axis=1)
         b = np.einsum("ij,kij->k", self.Q + K.T @ self.R @ K, Ixx)
         groups = S.window[idx]

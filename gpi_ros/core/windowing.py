@@ -271,15 +271,22 @@ class RowBuffer:
         """Forget every committed row (the dynamics changed)."""
         self.count = 0
 
-    def indices(self, recent: int | None = None) -> np.ndarray:
-        """Indices of the ``recent`` last committed rows (all if None), oldest first."""
+    def indices(self, recent: int | None = None) -> slice | np.ndarray:
+        """Index of the ``recent`` last committed rows (all if None), oldest first.
+
+        A slice (a view, no copy) when those rows do not wrap around the ring, else an
+        index array; either selects the same rows of every field.
+        """
         k = self.count if recent is None else min(recent, self.count)
-        return (self.ptr - k + np.arange(k)) % self.capacity
+        start = self.ptr - k
+        if start >= 0:
+            return slice(start, self.ptr)
+        return (start + np.arange(k)) % self.capacity
 
 
 def cumulative_by_group(values: np.ndarray, groups: np.ndarray) -> np.ndarray:
     """Running sums of ``values`` along axis 0, restarting where ``groups`` changes."""
-    total = np.cumsum(values, axis=0)
+    total = values.cumsum(axis=0)
     if groups.size == 0 or groups[0] == groups[-1]:  # one window (groups are non-decreasing)
         return total
     starts = np.flatnonzero(np.concatenate(([True], groups[1:] != groups[:-1])))
