@@ -210,10 +210,12 @@ def _gpi_rows(S: RowBuffer, E: np.ndarray | None, recent: int | None = None,
     if E is None:
         Phi, Psi = dphi, S.q[idx] + S.uRu[idx]
     else:
-        DDE = S.DD[idx] @ E
+        L = E.shape[0]
+        DDE = (S.DD[idx].reshape(-1, L) @ E).reshape(-1, L)  # one matrix-vector product, not k small ones
         Phi, Psi = dphi + S.Du[idx] + 0.5 * DDE, S.q[idx] + 0.25 * (DDE @ E)
     if anchored and Psi.size:
-        Phi, Psi = cumulative_by_group(Phi, S.window[idx]), cumulative_by_group(Psi, S.window[idx])
+        groups = S.window[idx]
+        Phi, Psi = cumulative_by_group(Phi, groups), cumulative_by_group(Psi, groups)
     return Phi, Psi
 
 
@@ -482,7 +484,7 @@ class GpiLearner(WindowedLearner):
         if accepted is None:
             return self._event(t, REJECTED, f"window refused: {problem}", r, normalized,
                                cond if np.isfinite(cond) else float("nan"))
-        self.weights, self._value_of, cond = accepted[0].copy(), accepted[1].copy(), accepted[2]
+        self.weights, self._value_of, cond = accepted  # (fresh arrays, never changed in place)
         self.iteration += 1
         self._detector.reset()
         self._set_gain()
