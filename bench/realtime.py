@@ -31,7 +31,8 @@ Per run: achieved rate, period jitter ``|actual - nominal|`` (p50/p99/max), miss
 (the plant's count of periods whose command had not arrived when the step was due, plus
 periods the plant loop skipped after falling more than 10 periods behind), state→command
 latency (plant publish → command received at the plant, on-time commands) p50/p99/max and
-as a multiple of the floor's median RTT, CPU per process (% of one core, psutil, over the
+as a multiple of the floor's median RTT, the same latency over every answer of the selected
+controller (late ones included: the first command answering each sample, whenever it came), CPU per process (% of one core, psutil, over the
 stepping window), and in the same window the CPU of every other process on the machine and
 the kernel's CPU pressure (PSI), so that a row measured under someone else's load shows it.
 
@@ -435,7 +436,7 @@ def summarize(setting: Setting, stats: list[dict], sampler: CpuSampler, floor: d
     nan = math.nan
     if not stats:
         row.update(achieved_hz=nan, jitter_us=dict(p50=nan, p99=nan, max=nan), latency_us=dict(p50=nan, p99=nan,
-                   max=nan), missed_pct=nan, late=0, skipped=0, due=0, overruns=0, cpu={}, cpu_total=nan,
+                   max=nan), answer_latency_us=dict(p50=nan, p99=nan, max=nan), missed_pct=nan, late=0, skipped=0, due=0, overruns=0, cpu={}, cpu_total=nan,
                    own_cpu=nan, machine_busy=nan, others=nan, pressure=nan, window_s=nan)
         return row
     due = late = skipped = overruns = 0
@@ -449,7 +450,7 @@ def summarize(setting: Setting, stats: list[dict], sampler: CpuSampler, floor: d
     row.update(due=due, late=late, skipped=skipped, overruns=overruns,
                missed_pct=100.0 * (late + skipped) / due if due else nan,
                achieved_hz=min(s["achieved_rate_hz"] for s in stats))
-    for key in ("jitter_us", "latency_us"):
+    for key in ("jitter_us", "latency_us", "answer_latency_us"):
         row[key] = {"p50": float(np.median([s[key]["p50"] for s in stats])),
                     "p99": max(s[key]["p99"] for s in stats), "max": max(s[key]["max"] for s in stats)}
     start = max(s["end_wall"] - s["wall_s"] for s in stats) + CPU_SKIP
@@ -651,7 +652,8 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
                 "run's wall time whose command had not arrived when the step was due (late) or that the plant "
                 "loop skipped after falling > 10 periods behind (skipped); *latency* = plant publish → command "
                 "received at the plant (µs), over the commands that arrived in time (late ones are in "
-                "*missed*); *× floor* = latency p50/p99/max divided by the ping-pong floor's median RTT; "
+                "*missed*); *every answer* = the same over the first answer of the selected controller to each "
+                "published sample, whenever it arrived (late ones included); *× floor* = latency p50/p99/max divided by the ping-pong floor's median RTT; "
                 "*floor* = raw two-process ping-pong RTT median/p99 (µs, same executor and QoS, back to "
                 "back, measured right before the run); *paced floor* = the same ping-pong with one round "
                 "trip per control period and both processes idle in between (at most "
@@ -667,14 +669,15 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
 def _table(rows: list[dict], table: str) -> list[str]:
     first = {"rates": "rate", "options": "option (round)", "goal": "configuration", "scale": "pairs"}[table]
     lines = [f"| {first} | Hz | achieved Hz | jitter p50/p99/max µs | missed % (late/skipped of due) | "
-             "latency p50/p99/max µs | × floor | floor med/p99 µs | paced floor med/p99 µs | CPU plant | "
-             "CPU controller | CPU total | others | pressure |", "|" + "---|" * 14]
+             "latency p50/p99/max µs | every answer p50/p99/max µs | × floor | floor med/p99 µs | "
+             "paced floor med/p99 µs | CPU plant | CPU controller | CPU total | others | pressure |", "|" + "---|" * 15]
     for r in rows:
         name = r["label"] + (f" ({r['round']})" if table == "options" and r.get("round") else "")
         if not r["ok"] and not r["plants"]:
-            lines.append(f"| {name} | {r['rate_hz']:g} | failed | | | | | | | | | | | |")
+            lines.append(f"| {name} | {r['rate_hz']:g} | failed | | | | | | | | | | | | |")
             continue
         j, lat, f = r["jitter_us"], r["latency_us"], r["floor"]["rtt_us"]
+        every = r.get("answer_latency_us") or {"p50": math.nan, "p99": math.nan, "max": math.nan}
         paced = (r["floor"].get("paced") or {}).get("rtt_us") or {"p50": math.nan, "p99": math.nan}
         ratio = "/".join(f"{v / f['p50']:.1f}" for v in (lat["p50"], lat["p99"], lat["max"])) \
             if f["p50"] > 0 else "–"
@@ -684,7 +687,8 @@ def _table(rows: list[dict], table: str) -> list[str]:
         lines.append(
             f"| {name} | {r['rate_hz']:g} | {r['achieved_hz']:.1f} | {j['p50']:.0f}/{j['p99']:.0f}/{j['max']:.0f} | "
             f"{r['missed_pct']:.2f} ({r['late']}/{r['skipped']} of {r['due']}) | "
-            f"{lat['p50']:.0f}/{lat['p99']:.0f}/{lat['max']:.0f} | {ratio} | {f['p50']:.0f}/{f['p99']:.0f} | "
+            f"{lat['p50']:.0f}/{lat['p99']:.0f}/{lat['max']:.0f} | "
+            f"{every['p50']:.0f}/{every['p99']:.0f}/{every['max']:.0f} | {ratio} | {f['p50']:.0f}/{f['p99']:.0f} | "
             f"{paced['p50']:.0f}/{paced['p99']:.0f} | "
             f"{plant} | {ctrl} | {100 * r['cpu_total']:.0f} % | {r['others']:.2f} | {100 * r['pressure']:.0f} % |")
     return lines
@@ -720,9 +724,10 @@ def _goals(runs: list[dict], quick: bool) -> list[str]:
             lines.append(_goal(f"{rate}: missed ≤ {MISSED_LIMIT:g} %", where, f"{row['missed_pct']:.2f} %",
                                row["missed_pct"] <= MISSED_LIMIT))
         p99 = row["latency_us"]["p99"] / 1e3
-        met = "yes" if p99 <= limit_ms and missed == 0 else \
-            "on-time commands only" if p99 <= limit_ms else "**no**"
-        lines.append(f"| {rate}: p99 latency ≤ {limit_ms:g} ms | {where} | {p99:.2f} ms over the on-time commands "
+        p99_all = row["answer_latency_us"]["p99"] / 1e3
+        met = "yes" if p99_all <= limit_ms else "on-time commands only" if p99 <= limit_ms else "**no**"
+        lines.append(f"| {rate}: p99 latency ≤ {limit_ms:g} ms | {where} | {p99_all:.2f} ms over every answer "
+                     f"(late ones included), {p99:.2f} ms over the on-time commands "
                      f"({100 - row['missed_pct']:.1f} % of the periods) | {met} |")
         if not zero:
             lines.append(_goal(f"{rate}: whole stack ≤ 1 core", where, f"{row['cpu_total']:.2f} cores",

@@ -47,24 +47,39 @@ CLOCK_MODES = ("realtime", "lockstep")
 
 class TimingRecorder:
     """Publish times and command latencies of a run, in preallocated arrays (no work per period
-    beyond two stores); :meth:`summary` gives jitter, latency percentiles and CPU time."""
+    beyond a few stores); :meth:`summary` gives jitter, latency percentiles and CPU time.
+
+    Two latencies: ``latency`` is what the step found (the command that arrived before the
+    step was due, NaN when it had not), ``answer`` is the first answer of the selected
+    controller to each published sample whenever it arrived, late ones included.
+    """
 
     def __init__(self, capacity: int) -> None:
         self.publish = np.full(capacity, np.nan)
         self.latency = np.full(capacity, np.nan)
         self.count = 0
+        self.published_by_seq = np.full(capacity, np.nan)  # monotonic publish time of sample seq
+        self.answer = np.full(capacity, np.nan)            # first answer to sample seq - publish time
 
-    def record(self, publish_time: float, latency: float) -> None:
+    def record(self, publish_time: float, latency: float, seq: int) -> None:
         if self.count < self.publish.shape[0]:
             self.publish[self.count] = publish_time
             self.latency[self.count] = latency
+        if 0 <= seq < self.published_by_seq.shape[0]:
+            self.published_by_seq[seq] = publish_time
         self.count += 1
+
+    def answered(self, seq: int, received: float) -> None:
+        """The selected controller's command answering sample ``seq`` arrived at ``received`` (monotonic)."""
+        if 0 <= seq < self.answer.shape[0] and math.isnan(self.answer[seq]):
+            self.answer[seq] = received - self.published_by_seq[seq]
 
     def summary(self, dt: float, missed: int, overruns: int) -> dict:
         k = min(self.count, self.publish.shape[0])
         periods = np.diff(self.publish[:k])
         jitter = np.abs(periods - dt) * 1e6
         lat = self.latency[:k][np.isfinite(self.latency[:k])] * 1e6
+        answers = self.answer[np.isfinite(self.answer)] * 1e6
         usage = resource.getrusage(resource.RUSAGE_SELF)
         pct = (lambda a, q: float(np.percentile(a, q)) if a.size else float("nan"))
         wall = float(self.publish[k - 1] - self.publish[0]) if k > 1 else float("nan")
@@ -73,6 +88,8 @@ class TimingRecorder:
             "achieved_rate_hz": (k - 1) / wall if k > 1 and wall > 0 else float("nan"),
             "jitter_us": {"p50": pct(jitter, 50), "p99": pct(jitter, 99), "max": pct(jitter, 100)},
             "latency_us": {"p50": pct(lat, 50), "p99": pct(lat, 99), "max": pct(lat, 100)},
+            "answered": int(answers.size),
+            "answer_latency_us": {"p50": pct(answers, 50), "p99": pct(answers, 99), "max": pct(answers, 100)},
             "cpu_s": usage.ru_utime + usage.ru_stime, "wall_s": wall,
         }
         stats["text"] = (f"rate {stats['achieved_rate_hz']:.1f} Hz, jitter p99 {stats['jitter_us']['p99']:.0f} us, "
@@ -248,7 +265,7 @@ class PlantSimNode(Node):
         self.sim.mark_published(now)
         self._published_mono = time.monotonic()
         self.state_pub.publish(m)
-        self.timing.record(self._published_mono, sample.command_latency)
+        self.timing.record(self._published_mono, sample.command_latency, sample.seq)
         return True
 
     def _publish_params(self, t: float) -> None:
@@ -270,6 +287,8 @@ class PlantSimNode(Node):
 
     # ------------------------------------------------------------ callbacks
     def _on_command(self, msg: ForceCommand) -> None:
+        if msg.source == self.sim.selected:
+            self.timing.answered(msg.state_seq, time.monotonic())
         try:
             due = self.sim.submit(msg.source, msg.state_seq, msg.u, time.time())
         except ConfigError as exc:
