@@ -17,6 +17,8 @@ BENCH_ARGS ?=
 
 # Loopback-only DDS discovery for every recipe (Kilted's default is the whole subnet).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+# Fast DDS profile (user data over UDP loopback, see the file) unless one is set already.
+export FASTDDS_DEFAULT_PROFILES_FILE ?= $(CURDIR)/config/fastdds_profile.xml
 
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c

@@ -42,7 +42,11 @@ def main() -> int:
     print(f"| active controller killed (SIGKILL), {len(delays)} trials, fail-safe timeout 20 ms, 1 kHz | "
           f"plant applies its damping law (PlantState.controller = '{trials[0].failsafe_source}', FLAG_FAILSAFE), "
           f"the next controller selected drives again | median {statistics.median(delays):.1f} ms, "
-          f"max {max(delays):.1f} ms after the kill |")
+          f"p90 {sorted(delays)[int(0.9 * len(delays))]:.1f} ms, max {max(delays):.1f} ms after the kill; "
+          f"{sum(d > 50.0 for d in delays)} of {len(delays)} over 50 ms |")
+    profile = os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE")
+    print(f"\n(Fast DDS profile of the node processes: "
+          f"{'none (FASTDDS_DEFAULT_PROFILES_FILE empty)' if profile == '' else profile or 'config/fastdds_profile.xml'})\n")
     for executable in ("plant_sim", "gpi_controller", "lqr_controller", "recorder"):
         for sig in (signal.SIGINT, signal.SIGTERM):
             extra = ["--all", "-o", str(work / f"bag_{sig}")] if executable == "recorder" else []

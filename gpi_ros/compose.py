@@ -18,6 +18,7 @@ import yaml
 
 from gpi_ros.nodes.common import serve
 from gpi_ros.nodes.executors import EXECUTORS
+from gpi_ros.process import local_ros_defaults
 
 NODE_CLASSES = {
     "plant_sim": ("plant_sim.plant_node", "PlantSimNode"),
@@ -28,7 +29,7 @@ NODE_CLASSES = {
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: build every node of the stack file and spin them together."""
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    local_ros_defaults()  # loopback discovery, the project's Fast DDS profile
     parser = argparse.ArgumentParser(prog="gpi_ros.compose", description=__doc__.splitlines()[0])
     parser.add_argument("stack", help="stack file written by gpi-ros launch --composed")
     parser.add_argument("--executor", choices=EXECUTORS, default=os.environ.get("GPI_ROS_EXECUTOR", "events"))

@@ -1,9 +1,10 @@
 """Starting and stopping ROS 2 node processes (the pip-only stand-in for ``ros2 launch``).
 
-Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (loopback only) and
-the caller's ``ROS_DOMAIN_ID``; stopping is always bounded: SIGINT, then SIGTERM,
-then SIGKILL, each with a deadline. Only the processes this module started are
-signalled, by PID.
+Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (loopback only),
+the caller's ``ROS_DOMAIN_ID`` and the Fast DDS profile ``config/fastdds_profile.xml``
+(unless ``FASTDDS_DEFAULT_PROFILES_FILE`` is set; an empty value means none);
+stopping is always bounded: SIGINT, then SIGTERM, then SIGKILL, each with a deadline.
+Only the processes this module started are signalled, by PID.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Mapping, MutableMapping, Sequence
 
 #: Executable name -> module whose ``main`` it runs (console_scripts of setup.py).
 NODE_MODULES = {
@@ -26,14 +27,58 @@ NODE_MODULES = {
 }
 
 
+#: Fast DDS profile of the node processes: user data over UDP loopback, not shared memory, so a
+#: crashed subscriber cannot block a publisher for a second (see the file and docs/reliability.md).
+FASTDDS_PROFILE_NAME = "fastdds_profile.xml"
+
+
+def fastdds_profile() -> Path | None:
+    """``config/fastdds_profile.xml`` of the source tree, else of the installed package's share
+    directory (the ament index of a colcon install, or this interpreter's prefix)."""
+    candidates = [Path(__file__).resolve().parents[1] / "config" / FASTDDS_PROFILE_NAME]
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+        try:
+            candidates.append(Path(get_package_share_directory("gpi_ros")) / "config" / FASTDDS_PROFILE_NAME)
+        except PackageNotFoundError:
+            pass
+    except ImportError:  # not a ROS environment
+        pass
+    candidates.append(Path(sys.prefix) / "share" / "gpi_ros" / "config" / FASTDDS_PROFILE_NAME)
+    return next((c for c in candidates if c.is_file()), None)
+
+
+def use_fastdds_profile(env: MutableMapping[str, str], drop_empty: bool = False) -> None:
+    """Point ``FASTDDS_DEFAULT_PROFILES_FILE`` at the project's profile unless it is set.
+
+    A value set but empty means no profile at all (Fast DDS's defaults). It is passed on to
+    child processes as it is, and removed (``drop_empty``) in the process that is about to
+    create its DDS participant, since Fast DDS would try to parse an empty path.
+    """
+    if "FASTDDS_DEFAULT_PROFILES_FILE" not in env:
+        profile = fastdds_profile()
+        if profile is not None:
+            env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(profile)
+    elif drop_empty and not env["FASTDDS_DEFAULT_PROFILES_FILE"]:
+        del env["FASTDDS_DEFAULT_PROFILES_FILE"]
+
+
+def local_ros_defaults() -> None:
+    """For a process about to call ``rclpy.init``: loopback discovery unless the user chose
+    otherwise, and the project's Fast DDS profile (:func:`use_fastdds_profile`)."""
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    use_fastdds_profile(os.environ, drop_empty=True)
+
+
 def ros_environment(domain_id: int | None = None, extra: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Environment for a node process: loopback discovery, the domain id, unbuffered output."""
-    env = dict(os.environ)
+    """Environment for a node process: loopback discovery, the domain id, the Fast DDS profile
+    (:func:`use_fastdds_profile`), unbuffered output."""
+    env = {**os.environ, **(extra or {})}
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    use_fastdds_profile(env)
     env["PYTHONUNBUFFERED"] = "1"
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(int(domain_id))
-    env.update(extra or {})
     return env
 
 

@@ -15,6 +15,7 @@ from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 
 from gpi_ros.core.errors import ConfigError
+from gpi_ros.process import local_ros_defaults
 
 
 class ServiceUnavailable(RuntimeError):
@@ -40,7 +41,7 @@ def call_service(executor: Executor, node: Node, srv_type: Any, name: str, reque
 
 def one_shot_call(srv_type: Any, name: str, request: Any, timeout: float = 5.0) -> Any:
     """:func:`call_service` from a temporary node in its own ROS context."""
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    local_ros_defaults()  # loopback discovery, the project's Fast DDS profile
     context = rclpy.Context()
     rclpy.init(context=context)
     try:

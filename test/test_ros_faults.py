@@ -36,9 +36,10 @@ def test_killed_controller_hands_over_to_the_damping_law(tmp_path):
     assert all(d > 0 for d in delays) and statistics.median(delays) >= 0.015
     assert statistics.median(delays) <= 0.05               # the bound
     assert sorted(delays)[int(0.9 * len(delays))] <= 0.05  # 9 crashes in 10
-    # rare outliers: VM stalls (~0.1 s) and, about once in 30 crashes, ~1.0 s during which the
-    # plant's publish stalls right after a subscriber process died (docs/reliability.md)
-    assert max(delays) <= 2.0
+    # rare outliers: VM stalls (up to ~0.1 s). Without the project's Fast DDS profile about one
+    # crash in 30 also blocked the plant's publish for 1 s on the dead reader's shared-memory
+    # port mutex (docs/reliability.md); the profile removes that, so no trial may come near 1 s
+    assert max(delays) <= 0.5
 
 
 @pytest.mark.parametrize("executable", ["plant_sim", "gpi_controller", "lqr_controller", "recorder"])

@@ -23,6 +23,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from gpi_ros.core.errors import ConfigError
 from gpi_ros.nodes.executors import EXECUTORS, ResilientSpinner, make_executor  # noqa: F401 (re-exported)
+from gpi_ros.process import local_ros_defaults
 from gpi_ros.core.scenario import build_plant, weight_matrix
 from gpi_ros.core.validation import check_pd, check_psd
 from plant_sim.models import Plant
@@ -172,7 +173,7 @@ def serve(make_nodes: Callable[[], list[Node]], executor_kind: str, init_args: S
     SIGTERM end it cleanly; a node that cannot start because of a bad parameter prints the error
     and gives exit code 2.
     """
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    local_ros_defaults()  # loopback discovery, the project's Fast DDS profile
     rclpy.init(args=init_args)
     nodes: list[Node] = []
     try:

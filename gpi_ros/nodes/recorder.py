@@ -63,6 +63,7 @@ from rclpy.utilities import remove_ros_args
 
 from gpi_ros.nodes.executors import EXECUTORS, make_executor
 from gpi_ros.bag import BagError, BagWriter, qos_record
+from gpi_ros.process import local_ros_defaults
 
 #: Topics ``--all`` leaves out unless they are named explicitly.
 EXCLUDED_TOPICS = ("/rosout", "/parameter_events")
@@ -321,7 +322,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BagError as exc:
         print(f"recorder: error: {exc}", file=sys.stderr)
         return 2
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    local_ros_defaults()  # loopback discovery, the project's Fast DDS profile
     stop = StopRequest()
     stop.install()
     rclpy.init(args=full, signal_handler_options=SignalHandlerOptions.NO)

@@ -1,0 +1,62 @@
+"""The project's Fast DDS profile: chosen by default, overridable, and in effect in node processes.
+
+Why it exists (docs/reliability.md): a subscriber killed while holding the mutex of its
+shared-memory port blocks every writer pushing to that port for Fast DDS's 1 s lock timeout;
+with the profile, readers receive user data on UDP loopback and own no such port.
+"""
+
+from __future__ import annotations
+
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+from gpi_ros.process import ProcessGroup, fastdds_profile, use_fastdds_profile
+
+NS = {"dds": "http://www.eprosima.com"}
+
+
+def test_profile_is_chosen_unless_the_user_set_one():
+    env: dict[str, str] = {}
+    use_fastdds_profile(env)
+    assert Path(env["FASTDDS_DEFAULT_PROFILES_FILE"]) == fastdds_profile()
+    mine = {"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/my_profile.xml"}
+    use_fastdds_profile(mine)
+    assert mine == {"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/my_profile.xml"}
+    none = {"FASTDDS_DEFAULT_PROFILES_FILE": ""}  # empty: Fast DDS's own defaults
+    use_fastdds_profile(none)                      # passed on to child processes as it is
+    assert none == {"FASTDDS_DEFAULT_PROFILES_FILE": ""}
+    use_fastdds_profile(none, drop_empty=True)     # and not given to Fast DDS as an empty path
+    assert none == {}
+
+
+def test_profile_makes_the_default_participant_receive_on_udp_loopback():
+    root = ET.parse(fastdds_profile()).getroot()
+    participant = root.find("dds:profiles/dds:participant", NS)
+    assert participant.get("is_default_profile") == "true"
+    locators = participant.findall("dds:rtps/dds:defaultUnicastLocatorList/dds:locator/dds:udpv4/dds:address", NS)
+    assert [a.text for a in locators] == ["127.0.0.1"]
+
+
+def own_shm_ports(pid: int) -> set[str]:
+    """``/dev/shm/fastdds_port*`` segments the process maps (its readers' ports; alone on its
+    domain it maps no other participant's)."""
+    text = Path(f"/proc/{pid}/maps").read_text()
+    return {line.rsplit("/", 1)[-1] for line in text.splitlines() if "/dev/shm/fastdds_port" in line}
+
+
+@pytest.mark.parametrize("profile", ["project", "none"])
+def test_node_process_owns_no_shared_memory_port_with_the_profile(tmp_path, profile):
+    extra = {} if profile == "project" else {"FASTDDS_DEFAULT_PROFILES_FILE": ""}
+    with ProcessGroup(tmp_path / "logs", extra_env=extra) as group:  # alone on its own domain
+        plant = group.start_node("plant", "plant_sim", ["-r", "__ns:=/profile_test"])
+        group.wait(lambda: "plant_sim: " in plant.log_path.read_text() or not plant.running(), 60.0)
+        assert plant.running(), plant.log_path.read_text()[-2000:]
+        time.sleep(0.5)  # its readers exist once the node is built; give Fast DDS a moment anyway
+        ports = own_shm_ports(plant.pid)
+    if profile == "project":
+        assert not ports, f"shared-memory ports mapped despite the profile: {sorted(ports)}"
+    else:  # the control: without the profile Fast DDS gives the node's readers a shared-memory port
+        assert ports
