@@ -35,6 +35,10 @@ def main() -> int:
     for given, reply in exercise_bad_inputs(work / "bad"):
         print(f"| {given} | {reply} |")
     print()
+    profile = os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE")
+    print(f"Fast DDS profile of the node processes: "
+          f"{'none (FASTDDS_DEFAULT_PROFILES_FILE empty)' if profile == '' else profile or 'config/fastdds_profile.xml'}")
+    print()
     trials = measure_failsafe_takeover(args.trials, work / "takeover", failsafe_timeout=0.02)
     delays = [1e3 * t.delay_s for t in trials]
     print("| fault injected | what happened | how fast |")
@@ -44,9 +48,6 @@ def main() -> int:
           f"the next controller selected drives again | median {statistics.median(delays):.1f} ms, "
           f"p90 {sorted(delays)[int(0.9 * len(delays))]:.1f} ms, max {max(delays):.1f} ms after the kill; "
           f"{sum(d > 50.0 for d in delays)} of {len(delays)} over 50 ms |")
-    profile = os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE")
-    print(f"\n(Fast DDS profile of the node processes: "
-          f"{'none (FASTDDS_DEFAULT_PROFILES_FILE empty)' if profile == '' else profile or 'config/fastdds_profile.xml'})\n")
     for executable in ("plant_sim", "gpi_controller", "lqr_controller", "recorder"):
         for sig in (signal.SIGINT, signal.SIGTERM):
             extra = ["--all", "-o", str(work / f"bag_{sig}")] if executable == "recorder" else []

@@ -196,6 +196,27 @@ def test_observe_and_observe_batch_give_the_same_decisions(controller):
     assert_same_events(one_by_one, traj.events)
 
 
+def test_rows_stored_as_subintervals_close_equal_the_rows_built_from_the_statistics():
+    # The robust learner stores each sub-interval's row for its window's policy when it closes
+    # (so the decision does not rebuild them); they must equal the rows built from the stored
+    # integrals at the decision, and must not be used once the policy changed mid-window.
+    from gpi_ros.core.gpi import _gpi_rows
+    scenario, traj = recorded_stream()
+    learner = fresh_learner(scenario)
+    k = int(round(10.0 * scenario.rate_hz))  # mid second window (T = 6.6 s)
+    learner.observe_batch(traj.t[:k], traj.x[:k], traj.u[:k])
+    assert learner.iteration == 1 and learner.subintervals_closed >= 10
+    S, W = learner._stats, learner.weights
+    for anchored in (False, True):
+        stored = _gpi_rows(S, W, recent=learner.subintervals_closed, anchored=anchored, own=True)
+        built = _gpi_rows(S, W, recent=learner.subintervals_closed, anchored=anchored)
+        np.testing.assert_allclose(stored[0], built[0], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(stored[1], built[1], rtol=1e-12, atol=1e-15)
+    assert learner._own_rows_of is learner.weights
+    learner.resume(W * 1.5)  # other weights mid-window: the stored rows are not theirs
+    assert learner._own_rows_of is not learner.weights
+
+
 def test_batching_is_invariant_with_data_breaks_and_bad_samples():
     scenario, traj = recorded_stream()
     t, X, U = traj.t.copy(), traj.x.copy(), traj.u.copy()

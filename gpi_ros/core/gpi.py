@@ -195,7 +195,7 @@ class GpiConfig:
 
 
 def _gpi_rows(S: RowBuffer, E: np.ndarray | None, recent: int | None = None,
-              anchored: bool = False) -> tuple[np.ndarray, np.ndarray]:
+              anchored: bool = False, own: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """``(Φ̂, Ψ̂)`` of the ``recent`` last committed rows of ``S`` (all if None), oldest first.
 
     ``E`` is the evaluated policy's weights; ``E=None`` gives the paper's literal
@@ -204,15 +204,19 @@ def _gpi_rows(S: RowBuffer, E: np.ndarray | None, recent: int | None = None,
     equations (an invertible recombination), but the measurement noise of each
     boundary state no longer enters two consecutive rows with opposite signs, so
     least squares on them is the generalized least squares for that noise.
+    With ``own`` the rows are the ones stored as each sub-interval closed (``phi_own``,
+    ``psi_own``: the same rows for the weights of the window's own policy, see
+    :meth:`GpiLearner._store_own_row`), so the decision does not rebuild them.
     """
     idx = S.indices(recent)
-    dphi = S.phi_start[idx] - S.phi_end[idx]
-    if E is None:
-        Phi, Psi = dphi, S.q[idx] + S.uRu[idx]
+    if own:
+        Phi, Psi = S.phi_own[idx], S.psi_own[idx]
+    elif E is None:
+        Phi, Psi = S.phi_start[idx] - S.phi_end[idx], S.q[idx] + S.uRu[idx]
     else:
         L = E.shape[0]
         DDE = (S.DD[idx].reshape(-1, L) @ E).reshape(-1, L)  # one matrix-vector product, not k small ones
-        Phi, Psi = dphi + S.Du[idx] + 0.5 * DDE, S.q[idx] + 0.25 * (DDE @ E)
+        Phi, Psi = S.phi_start[idx] - S.phi_end[idx] + S.Du[idx] + 0.5 * DDE, S.q[idx] + 0.25 * (DDE @ E)
     if anchored and Psi.size:
         groups = S.window[idx]
         Phi, Psi = cumulative_by_group(Phi, groups), cumulative_by_group(Psi, groups)
@@ -267,9 +271,11 @@ class GpiLearner(WindowedLearner):
         # per-sub-interval integrals (module docstring); committed rows stay valid data for
         # evaluating any policy until the dynamics change, so a fit may use several windows
         self._stats = RowBuffer(self.config.n * memory + 1, x_start=(n,), x_end=(n,), phi_start=(L,), phi_end=(L,),
+                                phi_own=(L,), psi_own=(),
                                 q=(), uRu=(),
                                 Du=(L,), DD=(L, L))
         self._prev_D: np.ndarray | None = None  # D(x_prev), cached between batches
+        self._own_rows_of: np.ndarray | None = None  # weights the stored phi_own/psi_own rows are for
         self.iteration = 0
         self.weights = self.W0.copy()          # policy weights: u = -½R⁻¹D(x)'W
         self._value_of: np.ndarray | None = None  # W is the value of μ_E with these E; None: no estimate
@@ -351,6 +357,20 @@ class GpiLearner(WindowedLearner):
     def _start_window(self, t: float, x: np.ndarray) -> None:
         self._stats.open(new_window=True, x_start=x, phi_start=self.basis.features(x[None, :])[0])
         self._prev_D = self._input_gradient(x[None, :])[0]
+        self._own_rows_of = self.weights  # the policy of this window (weights never change in place)
+
+    def _row(self, row: int, E: np.ndarray) -> tuple[np.ndarray, float]:
+        """``(Φ̂_l(E), Ψ̂_l(E))`` of one committed row (module docstring)."""
+        S = self._stats
+        DDE = S.DD[row] @ E
+        return S.phi_start[row] - S.phi_end[row] + S.Du[row] + 0.5 * DDE, float(S.q[row] + 0.25 * (DDE @ E))
+
+    def _store_own_row(self, row: int) -> None:
+        """Store the row for the window's own policy as its sub-interval closes: the decision's
+        first fit uses these rows, so building them is spread over the window (a few µs per
+        sub-interval) instead of being done at the decision."""
+        if self._own_rows_of is self.weights:
+            self._stats.phi_own[row], self._stats.psi_own[row] = self._row(row, self.weights)
 
     def _accumulate(self, x_prev: np.ndarray, dt: np.ndarray, X: np.ndarray, U: np.ndarray) -> None:
         """Trapezoidal rule on the state terms, exact on the held input (module docstring)."""
@@ -387,6 +407,8 @@ class GpiLearner(WindowedLearner):
         phi = self.basis.features(x[None, :])[0]
         self._stats.close(x_end=x, phi_end=phi)
         events: list[LearnerEvent] = []
+        if self.config.mode == "robust":
+            self._store_own_row(self._stats.last)
         if self.config.mode == "robust" and self._value_of is not None:
             restart = self._detect(t, self._stats.last)
             if restart is not None:
@@ -400,10 +422,7 @@ class GpiLearner(WindowedLearner):
     def _detect(self, t: float, row: int) -> LearnerEvent | None:
         """Rule 1: Bellman residual of the value estimate on the finished sub-interval."""
         S = self._stats
-        E = self._value_of
-        DDE = S.DD[row] @ E
-        psi = S.q[row] + 0.25 * (DDE @ E)
-        phi_row = S.phi_start[row] - S.phi_end[row] + S.Du[row] + 0.5 * DDE
+        phi_row, psi = self._row(row, self._value_of)
         eps = float(psi - phi_row @ self.weights)
         sigma = self.data_noise_std
         spread = 0.0
@@ -453,7 +472,8 @@ class GpiLearner(WindowedLearner):
 
     def _decide_robust(self, t: float) -> LearnerEvent:
         c = self.config
-        first_rows = _gpi_rows(self._stats, self.weights, recent=self._closed, anchored=c.anchored)
+        first_rows = _gpi_rows(self._stats, self.weights, recent=self._closed, anchored=c.anchored,
+                               own=self._own_rows_of is self.weights)
         Phi, Psi = first_rows
         eps = Psi - Phi @ self.weights
         r = _norm(eps)
