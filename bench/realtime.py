@@ -13,10 +13,12 @@ explains each column). Every run is the real stack started by :func:`gpi_ros.lau
    the nodes' default depth, the plant's default ``wake_margin``) at 100, 200, 500 and 1000 Hz.
 2. ``options`` at 1000 Hz, one option changed at a time from the default: composed (all
    nodes in one process, one executor), SingleThreadedExecutor, best effort depth 1,
-   ``wake_margin`` 0 (sleep in the executor until the tick); each in 2 interleaved rounds
-   (:func:`better` ranks them). The options that beat the default are then run combined, and
-   the best measured configuration runs the goals: 1000 Hz for 60 s (and 200 Hz for a short
-   run, when it is not the default).
+   ``wake_margin`` 0 (sleep in the executor until the tick), controllers' ``qos.state_depth``
+   1; each in 2 interleaved rounds (:func:`better` ranks them). The options that beat the
+   default are then run combined, and the best measured configuration runs the goals: 1000 Hz
+   for 60 s (and 200 Hz for a short run, when it is not the default). Options whose
+   controllers keep one state sample (depth 1) are timing only: they never join the
+   combination nor become the recommendation (:attr:`Setting.learner_sees_every_sample`).
 3. ``scale``: N = 1, 2, 4, 8, 16 pairs at 100 Hz (default configuration, all plants started
    together by a start gate) until more than 0.1 % of the periods are missed (if N = 1
    already misses more: until the share clearly grows, see :func:`scale_broken`), the CPUs
@@ -109,17 +111,27 @@ class Setting:
     reliability: str = "reliable"
     depth: int | None = None          # None: the nodes' default
     wake_margin: float | None = None  # None: the plant's default
+    state_depth: int | None = None    # None: the controllers' default (qos.state_depth)
     gated: bool = False               # all plants start together (start gate, see run_setting)
 
     def options_text(self) -> str:
         """The options in words, e.g. ``separate, events, reliable/1000, wake default``."""
         wake = "default" if self.wake_margin is None else f"{self.wake_margin * 1e3:g} ms"
+        state = "" if self.state_depth is None else f", state depth {self.state_depth}"
         return (f"{'composed' if self.composed else 'separate'}, {self.executor}, "
-                f"{self.reliability}/{self.depth or DEFAULT_DEPTH}, wake {wake}")
+                f"{self.reliability}/{self.depth or DEFAULT_DEPTH}{state}, wake {wake}")
+
+    @property
+    def learner_sees_every_sample(self) -> bool:
+        """False when the controllers' state subscription keeps one sample (``depth`` or
+        ``state_depth`` 1): after a stall they skip samples, and the learner integrates over the
+        gap with the last input held. Such options are measured for their timing but are never
+        the recommended configuration (the learner would learn from wrong data)."""
+        return (self.depth is None or self.depth > 1) and self.state_depth != 1
 
     def key(self) -> tuple:
         """The options only (not the label, rate or duration)."""
-        return (self.composed, self.executor, self.reliability, self.depth, self.wake_margin)
+        return (self.composed, self.executor, self.reliability, self.depth, self.wake_margin, self.state_depth)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -163,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
         variants = [replace(base, label="composed", composed=True),
                     replace(base, label="single executor", executor="single"),
                     replace(base, label="best effort, depth 1", reliability="best_effort", depth=1),
-                    replace(base, label="wake_margin 0", wake_margin=0.0)]
+                    replace(base, label="wake_margin 0", wake_margin=0.0),
+                    replace(base, label="state depth 1", state_depth=1)]
         rounds = 1 if args.quick else 2
         compared = variants if args.quick else [base] + variants
         for r in range(rounds):
@@ -280,6 +293,8 @@ def make_stack(setting: Setting, run_dir: Path) -> tuple[Stack, list[Path]]:
         spec.parameters["qos.reliability"] = setting.reliability
         if setting.depth is not None:
             spec.parameters["qos.depth"] = int(setting.depth)
+        if setting.state_depth is not None and spec.executable != "plant_sim":
+            spec.parameters["qos.state_depth"] = int(setting.state_depth)
         if spec.executable == "plant_sim":
             if setting.gated:  # the start gate's idle publisher is the second command publisher
                 spec.parameters["min_controllers"] = int(spec.parameters["min_controllers"]) + 1
@@ -520,6 +535,8 @@ def combine(base: Setting, variants: list[Setting], rows: list[dict]) -> Setting
     default = [r for r in rows if r["label"] == "default"]
     combined = base
     for variant in variants:
+        if not variant.learner_sees_every_sample:
+            continue
         if better([r for r in rows if r["label"] == variant.label], default):
             combined = replace(combined, composed=combined.composed or variant.composed,
                                executor=variant.executor if variant.executor != base.executor else combined.executor,
@@ -556,7 +573,9 @@ def better(a: list[dict], b: list[dict]) -> bool:
 
 
 def best_setting(rows: list[dict]) -> dict:
-    """The option that no other option measured :func:`better` than (ties: the first in run order)."""
+    """The option that no other option measured :func:`better` than (ties: the first in run order),
+    among those whose learner sees every sample (:attr:`Setting.learner_sees_every_sample`)."""
+    rows = [r for r in rows if Setting(**r["setting"]).learner_sees_every_sample]
     labels = list(dict.fromkeys(r["label"] for r in rows))
     runs = {label: [r for r in rows if r["label"] == label] for label in labels}
     wins = {label: sum(better(runs[label], runs[other]) for other in labels if other != label) for label in labels}
@@ -616,7 +635,7 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
     tables = [("rates", f"Rates: default configuration (separate processes, events executor, reliable depth "
                         f"{DEFAULT_DEPTH}, default wake_margin), GPI controller"),
               ("options", "Options at 1000 Hz (one option changed from the default; 'combined' = every option "
-                          "that beat the default)"),
+                          "that beat the default and keeps every sample for the learner)"),
               ("goal", f"Goal runs: recommended configuration ({_options_of(best)}), 1000 Hz for "
                        f"{GOAL_SECONDS:g} s (and 200 Hz for {duration:g} s when it is not the default)"),
               ("scale", f"Scale: N plant/controller pairs at {SCALE_RATE:g} Hz, default configuration")]
@@ -640,7 +659,10 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
     out += ["", f"Best measured configuration at 1000 Hz: **{best['label']}** ({_options_of(best)}). Ranking: "
                 "missed periods decide when two configurations differ by more than the noise (2 points, 25 % or "
                 "the round-to-round spread), else p99 latency (if > 10 % apart), else CPU (if > 10 % apart); "
-                "'combined' joins every option that beat the default."]
+                "'combined' joins every option that beat the default. Options with depth 1 on the controllers' "
+                "state subscription (best effort depth 1, state depth 1) are measured for their timing only: "
+                "after a stall their controllers skip samples and the learner integrates over the gap with the "
+                "last input held, so they are never combined nor recommended."]
     for r in runs:
         if not r["ok"]:
             out += ["", f"Run '{r['label']}' ({r['table']}) failed: {(r['error'] or '?')[:600]}"]

@@ -56,8 +56,10 @@ def _scenario_stack(args: argparse.Namespace, clock_mode: str, extra_subscribers
 
     scenario = load_scenario(args.scenario)
     controllers = args.controllers.split(",") if args.controllers else None
-    return build_stack(scenario, layout=args.layout, clock_mode=clock_mode, controllers=controllers,
-                       namespace=args.namespace, select=args.select, extra_subscribers=extra_subscribers)
+    stack = build_stack(scenario, layout=args.layout, clock_mode=clock_mode, controllers=controllers,
+                        namespace=args.namespace, select=args.select, extra_subscribers=extra_subscribers)
+    stack.override(args.param or [])
+    return stack
 
 
 def _cmd_params(args: argparse.Namespace) -> int:
@@ -154,6 +156,12 @@ def _add_stack_options(parser: argparse.ArgumentParser) -> None:
                         help="one plant per controller (default) or one plant shared by all controllers")
     parser.add_argument("--namespace", default="/plant", help="plant namespace of the shared layout")
     parser.add_argument("--select", help="shared layout: controller selected at start (default: the first)")
+    _add_param_option(parser)
+
+
+def _add_param_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--param", "-p", action="append", metavar="[EXECUTABLE:]NAME=VALUE",
+                        help="set a node parameter, e.g. gpi_controller:qos.state_depth=1 (repeatable)")
 
 
 def _add_service_options(parser: argparse.ArgumentParser) -> None:
@@ -201,6 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--separate", action="store_true", help="one process per node (default: all nodes in one "
                       "process, the recorder in another)")
     demo.add_argument("--out", "-o", default="runs/demo", help="output directory (default runs/demo)")
+    _add_param_option(demo)
     demo.set_defaults(func=_cmd_demo)
 
     params = sub.add_parser("params", help="write the ROS 2 parameter file of a scenario's nodes")

@@ -15,6 +15,7 @@ lockstep ROS run reproduces ``gpi-ros sim`` on the same scenario.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -76,6 +77,31 @@ class Stack:
         """Write :meth:`params_document` as YAML."""
         path.write_text(yaml.safe_dump(self.params_document(), sort_keys=False, default_flow_style=None))
         return path
+
+    def override(self, assignments: list[str]) -> None:
+        """Set node parameters from ``EXECUTABLE:NAME=VALUE`` (the nodes of that executable) or
+        ``NAME=VALUE`` (every node), e.g. ``gpi_controller:qos.state_depth=1``; ``VALUE`` is
+        read as YAML (``1``, ``0.5``, ``true``, ``[1, 2]``, ``text``).
+
+        The nodes validate the values as they start (a bad one stops the launch with the
+        node's error); like ``ros2 launch``, a name a node does not declare is ignored by it.
+        """
+        executables = {spec.executable for spec in self.nodes}
+        for text in assignments:
+            target, sep, value = text.partition("=")
+            executable, _, name = target.rpartition(":")
+            if not sep or not name:
+                raise ConfigError("param", f"expected [EXECUTABLE:]NAME=VALUE, got {text!r}")
+            if executable and executable not in executables:
+                raise ConfigError("param", f"{text!r}: no {executable!r} node in this stack; it has "
+                                  f"{', '.join(sorted(executables))}")
+            try:
+                parsed = yaml.safe_load(value) if value.strip() else ""
+            except yaml.YAMLError as exc:
+                raise ConfigError("param", f"{text!r}: value is not YAML ({exc})") from None
+            for spec in self.nodes:
+                if not executable or spec.executable == executable:
+                    spec.parameters[name] = copy.deepcopy(parsed)  # (no shared objects: no YAML anchors)
 
 
 def build_stack(scenario: Scenario, layout: str = "side_by_side", clock_mode: str = "lockstep",

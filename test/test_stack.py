@@ -58,3 +58,24 @@ def test_bad_stack_options(kwargs, field):
     with pytest.raises(ConfigError) as err:
         build_stack(load_scenario(ROOT / "config" / "paper.yaml"), **kwargs)
     assert err.value.field == field
+
+
+def test_parameter_overrides_reach_the_named_executable_only():
+    stack = build_stack(load_scenario(ROOT / "config" / "paper.yaml"))
+    stack.override(["gpi_controller:qos.state_depth=1", "u_max=[2.0]", "lqr_controller:name=lqr2"])
+    for spec in stack.nodes:
+        assert spec.parameters["u_max"] == [2.0]
+        assert ("qos.state_depth" in spec.parameters) == (spec.executable == "gpi_controller")
+        if spec.executable == "gpi_controller":
+            assert spec.parameters["qos.state_depth"] == 1
+        if spec.executable == "lqr_controller":
+            assert spec.parameters["name"] == "lqr2"
+    assert "&id" not in yaml.safe_dump(stack.params_document())  # no shared objects (YAML anchors)
+
+
+@pytest.mark.parametrize("text", ["nonsense", "=1", "recorderx:depth=1", "gpi_controller:x=[1,"])
+def test_bad_parameter_overrides(text):
+    stack = build_stack(load_scenario(ROOT / "config" / "paper.yaml"))
+    with pytest.raises(ConfigError) as err:
+        stack.override([text])
+    assert err.value.field == "param"

@@ -60,6 +60,29 @@ def declare_stream_qos(node: Node) -> QoSProfile:
                       durability=DurabilityPolicy.VOLATILE)
 
 
+def declare_state_qos(node: Node, stream: QoSProfile) -> QoSProfile:
+    """QoS of a controller's state subscription: ``stream``'s, with the depth ``qos.state_depth``.
+
+    ``0`` (default) keeps ``qos.depth``: the controller works through every queued sample, so
+    the learner integrates every period, but after a stall of the machine every answer to the
+    queued, stale samples arrives late. ``1``: the controller acts on the newest sample only
+    and answers it at once; the periods it skipped reach the learner as one longer step with
+    the last input held, which is wrong data for the learner when the input changed. Measured
+    (bench/realtime.py, docs/benchmarks.md): at 1 kHz ``1`` about halves the missed periods
+    and brings the p99 state-to-answer latency from several ms to 0.5 ms; the realtime
+    paper demo with ``1`` ended with a 6 % gain error instead of learning what lockstep learns.
+    In lockstep one sample is in flight at a time and both are the same.
+    """
+    depth = declare(node, "qos.state_depth", 0, "controllers: history depth of the state subscription "
+                    "(0: qos.depth, every sample in order; 1: act on the newest state only)", read_only=True)
+    if not isinstance(depth, int) or depth < 0:
+        raise ConfigError("qos.state_depth", f"expected an integer >= 0, got {depth!r}")
+    if depth == 0:
+        return stream
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=stream.reliability,
+                      durability=stream.durability)
+
+
 def declare(node: Node, name: str, default: Any, description: str, read_only: bool = False) -> Any:
     """Declare a parameter with a default and a description; return its value.
 

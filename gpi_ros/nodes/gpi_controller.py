@@ -31,7 +31,7 @@ from gpi_ros.core.gpi import GpiConfig
 from gpi_ros.core.offpolicy import OffPolicyConfig
 from gpi_ros.core.probing import ProbingConfig
 from gpi_ros.core.scenario import make_gpi_learner, make_offpolicy_learner
-from gpi_ros.nodes.common import (declare_stream_qos, STATUS_QOS, accepted, declare, declare_cost, flat_matrix,
+from gpi_ros.nodes.common import (declare_state_qos, declare_stream_qos, STATUS_QOS, accepted, declare, declare_cost, flat_matrix,
                                   from_time, rejected, spin)
 from gpi_ros_interfaces.msg import ForceCommand, GpiStatus, PlantState
 
@@ -129,7 +129,7 @@ class GpiControllerNode(Node):
         qos = declare_stream_qos(self)
         self.command_pub = self.create_publisher(ForceCommand, "command", qos)
         self.status_pub = self.create_publisher(GpiStatus, "gpi_status", STATUS_QOS)
-        self.create_subscription(PlantState, "state", self._on_state, qos)
+        self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._cmd = ForceCommand()
         self._cmd.source = self.name

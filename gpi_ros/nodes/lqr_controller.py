@@ -16,7 +16,7 @@ from rclpy.node import Node
 
 from gpi_ros.core.controllers import LinearFeedback
 from gpi_ros.core.lqr import lqr
-from gpi_ros.nodes.common import declare_stream_qos, declare, declare_cost, declare_plant, flat_matrix, from_time, spin
+from gpi_ros.nodes.common import declare_state_qos, declare_stream_qos, declare, declare_cost, declare_plant, flat_matrix, from_time, spin
 from gpi_ros.core.errors import ConfigError
 from gpi_ros_interfaces.msg import ForceCommand, PlantState
 
@@ -44,7 +44,7 @@ class LqrControllerNode(Node):
         self.n, self.m = plant.n, plant.m
         qos = declare_stream_qos(self)
         self.command_pub = self.create_publisher(ForceCommand, "command", qos)
-        self.create_subscription(PlantState, "state", self._on_state, qos)
+        self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos))
         self._cmd = ForceCommand()
         self._cmd.source = self.name
         self.bad_messages = 0
