@@ -127,7 +127,8 @@ class Setting:
         ``state_depth`` 1): after a stall they skip samples, and the learner integrates over the
         gap with the last input held. Such options are measured for their timing but are never
         the recommended configuration (the learner would learn from wrong data)."""
-        return (self.depth is None or self.depth > 1) and self.state_depth != 1
+        depth = self.state_depth or self.depth  # state_depth (when set) is the state subscription's
+        return depth is None or depth > 1
 
     def key(self) -> tuple:
         """The options only (not the label, rate or duration)."""
@@ -746,7 +747,7 @@ def _goals(runs: list[dict], quick: bool) -> list[str]:
             lines.append(_goal(f"{rate}: missed ≤ {MISSED_LIMIT:g} %", where, f"{row['missed_pct']:.2f} %",
                                row["missed_pct"] <= MISSED_LIMIT))
         p99 = row["latency_us"]["p99"] / 1e3
-        p99_all = row["answer_latency_us"]["p99"] / 1e3
+        p99_all = (row.get("answer_latency_us") or {"p99": math.nan})["p99"] / 1e3
         met = "yes" if p99_all <= limit_ms else "on-time commands only" if p99 <= limit_ms else "**no**"
         lines.append(f"| {rate}: p99 latency ≤ {limit_ms:g} ms | {where} | {p99_all:.2f} ms over every answer "
                      f"(late ones included), {p99:.2f} ms over the on-time commands "

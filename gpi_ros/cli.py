@@ -58,7 +58,9 @@ def _scenario_stack(args: argparse.Namespace, clock_mode: str, extra_subscribers
     controllers = args.controllers.split(",") if args.controllers else None
     stack = build_stack(scenario, layout=args.layout, clock_mode=clock_mode, controllers=controllers,
                         namespace=args.namespace, select=args.select, extra_subscribers=extra_subscribers)
-    stack.override(args.param or [])
+    for text in stack.override(args.param or []):
+        print(f"gpi-ros: note: --param {text}: not among the parameters the stack sets (a node default, "
+              "or a name the node does not declare and ignores)", file=sys.stderr)
     return stack
 
 

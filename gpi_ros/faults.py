@@ -17,7 +17,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 from gpi_ros.nodes.common import STREAM_QOS
-from gpi_ros.process import ProcessGroup
+from gpi_ros.process import ProcessGroup, local_ros_defaults
 from gpi_ros.services import call_service
 from gpi_ros_interfaces.msg import PlantState
 from gpi_ros_interfaces.srv import SelectController
@@ -37,6 +37,7 @@ class _Listener:
 
     def __init__(self, ns: str) -> None:
         self.context = rclpy.Context()
+        local_ros_defaults()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("fault_probe", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)

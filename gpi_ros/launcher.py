@@ -25,7 +25,7 @@ from rclpy.executors import SingleThreadedExecutor
 
 from gpi_ros.core.errors import GpiRosError
 from gpi_ros.nodes.common import from_time
-from gpi_ros.process import ProcessGroup
+from gpi_ros.process import ProcessGroup, local_ros_defaults
 from gpi_ros.services import call_service, service_name
 from gpi_ros.stack import Stack
 from rosgraph_msgs.msg import Clock
@@ -63,6 +63,7 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
         timeout = 30.0 + (3.0 if stack.clock_mode == "realtime" else 10.0) * duration
     group = ProcessGroup(run_dir / "logs", extra_env={"GPI_ROS_EXECUTOR": executor_kind} if executor_kind else None)
     context = rclpy.Context()
+    local_ros_defaults()
     rclpy.init(context=context)
     node = rclpy.create_node("gpi_ros_launcher", context=context)
     executor = SingleThreadedExecutor(context=context)

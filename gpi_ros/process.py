@@ -48,19 +48,34 @@ def fastdds_profile() -> Path | None:
     return next((c for c in candidates if c.is_file()), None)
 
 
+#: Set (to "1") when the user asked for no profile (an empty FASTDDS_DEFAULT_PROFILES_FILE) in a
+#: process that then removed the empty value: its child processes keep that choice.
+NO_PROFILE_MARKER = "GPI_ROS_NO_FASTDDS_PROFILE"
+
+
 def use_fastdds_profile(env: MutableMapping[str, str], drop_empty: bool = False) -> None:
     """Point ``FASTDDS_DEFAULT_PROFILES_FILE`` at the project's profile unless it is set.
 
-    A value set but empty means no profile at all (Fast DDS's defaults). It is passed on to
-    child processes as it is, and removed (``drop_empty``) in the process that is about to
-    create its DDS participant, since Fast DDS would try to parse an empty path.
+    Only with loopback discovery (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``): the profile
+    puts the data on 127.0.0.1, which other hosts cannot reach. A value set but empty means
+    no profile at all (Fast DDS's defaults); it is passed on to child processes as it is,
+    and removed (``drop_empty``) in the process about to create its DDS participant, since
+    Fast DDS would report an error parsing an empty path; :data:`NO_PROFILE_MARKER` then
+    remembers the choice for that process's children.
     """
-    if "FASTDDS_DEFAULT_PROFILES_FILE" not in env:
+    value = env.get("FASTDDS_DEFAULT_PROFILES_FILE")
+    if value is None:
+        if env.get(NO_PROFILE_MARKER) == "1" or env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST":
+            return
         profile = fastdds_profile()
-        if profile is not None:
-            env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(profile)
-    elif drop_empty and not env["FASTDDS_DEFAULT_PROFILES_FILE"]:
+        if profile is None:
+            print(f"gpi_ros: warning: {FASTDDS_PROFILE_NAME} not found; Fast DDS defaults "
+                  "(shared memory) are used", file=sys.stderr)
+            return
+        env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(profile)
+    elif not value and drop_empty:
         del env["FASTDDS_DEFAULT_PROFILES_FILE"]
+        env[NO_PROFILE_MARKER] = "1"
 
 
 def local_ros_defaults() -> None:
@@ -71,14 +86,15 @@ def local_ros_defaults() -> None:
 
 
 def ros_environment(domain_id: int | None = None, extra: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Environment for a node process: loopback discovery, the domain id, the Fast DDS profile
-    (:func:`use_fastdds_profile`), unbuffered output."""
-    env = {**os.environ, **(extra or {})}
+    """Environment for a node process: loopback discovery, the domain id, unbuffered output,
+    ``extra`` (applied last), then the Fast DDS profile (:func:`use_fastdds_profile`)."""
+    env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    use_fastdds_profile(env)
     env["PYTHONUNBUFFERED"] = "1"
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(int(domain_id))
+    env.update(extra or {})
+    use_fastdds_profile(env)
     return env
 
 

@@ -78,19 +78,24 @@ class Stack:
         path.write_text(yaml.safe_dump(self.params_document(), sort_keys=False, default_flow_style=None))
         return path
 
-    def override(self, assignments: list[str]) -> None:
+    def override(self, assignments: list[str]) -> list[str]:
         """Set node parameters from ``EXECUTABLE:NAME=VALUE`` (the nodes of that executable) or
         ``NAME=VALUE`` (every node), e.g. ``gpi_controller:qos.state_depth=1``; ``VALUE`` is
-        read as YAML (``1``, ``0.5``, ``true``, ``[1, 2]``, ``text``).
+        read as YAML (``1``, ``0.5``, ``true``, ``[1, 2]``, ``text``). An integer given for a
+        parameter the stack already sets to a float (or a list of floats) becomes a float, as
+        ROS parameter types are strict.
 
-        The nodes validate the values as they start (a bad one stops the launch with the
-        node's error); like ``ros2 launch``, a name a node does not declare is ignored by it.
+        Returns the assignments whose name the stack did not set already: a default the node
+        declares, or a misspelt name, which (as with ``ros2 launch``) the node ignores. The nodes
+        validate the values as they start (a bad one stops the launch with the node's error).
         """
         executables = {spec.executable for spec in self.nodes}
+        unknown: list[str] = []
         for text in assignments:
             target, sep, value = text.partition("=")
-            executable, _, name = target.rpartition(":")
-            if not sep or not name:
+            executable, colon, name = target.strip().rpartition(":")
+            executable, name = executable.strip(), name.strip()
+            if not sep or not name or (colon and not executable):
                 raise ConfigError("param", f"expected [EXECUTABLE:]NAME=VALUE, got {text!r}")
             if executable and executable not in executables:
                 raise ConfigError("param", f"{text!r}: no {executable!r} node in this stack; it has "
@@ -99,9 +104,27 @@ class Stack:
                 parsed = yaml.safe_load(value) if value.strip() else ""
             except yaml.YAMLError as exc:
                 raise ConfigError("param", f"{text!r}: value is not YAML ({exc})") from None
-            for spec in self.nodes:
-                if not executable or spec.executable == executable:
-                    spec.parameters[name] = copy.deepcopy(parsed)  # (no shared objects: no YAML anchors)
+            if parsed is None or isinstance(parsed, dict):
+                raise ConfigError("param", f"{text!r}: expected a number, boolean, text or list, got {value.strip()!r}")
+            targets = [spec for spec in self.nodes if not executable or spec.executable == executable]
+            if not any(name in spec.parameters for spec in targets):
+                unknown.append(text)
+            for spec in targets:
+                spec.parameters[name] = _like(spec.parameters.get(name), copy.deepcopy(parsed))
+        return unknown
+
+
+def _like(current: Any, value: Any) -> Any:
+    """``value`` with integers made floats where ``current`` is a float (or a list of floats)."""
+    def is_int(v: Any) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool)
+
+    if isinstance(current, float) and is_int(value):
+        return float(value)
+    if isinstance(current, list) and current and all(isinstance(v, float) for v in current) \
+            and isinstance(value, list) and all(is_int(v) or isinstance(v, float) for v in value):
+        return [float(v) for v in value]
+    return value
 
 
 def build_stack(scenario: Scenario, layout: str = "side_by_side", clock_mode: str = "lockstep",

@@ -287,8 +287,7 @@ class PlantSimNode(Node):
 
     # ------------------------------------------------------------ callbacks
     def _on_command(self, msg: ForceCommand) -> None:
-        if msg.source == self.sim.selected:
-            self.timing.answered(msg.state_seq, time.monotonic())
+        received = time.monotonic()
         try:
             due = self.sim.submit(msg.source, msg.state_seq, msg.u, time.time())
         except ConfigError as exc:
@@ -296,6 +295,8 @@ class PlantSimNode(Node):
             self.get_logger().warning(f"ignored command from {msg.source!r}: {exc}",
                                       throttle_duration_sec=1.0)
             return
+        if msg.source == self.sim.selected:
+            self.timing.answered(msg.state_seq, received)
         if due and self.mode == "lockstep" and self._started and not self._finished:
             self._step()
 

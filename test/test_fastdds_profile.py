@@ -13,23 +13,33 @@ from pathlib import Path
 
 import pytest
 
-from gpi_ros.process import ProcessGroup, fastdds_profile, use_fastdds_profile
+from gpi_ros.process import NO_PROFILE_MARKER, ProcessGroup, fastdds_profile, use_fastdds_profile
 
 NS = {"dds": "http://www.eprosima.com"}
 
 
 def test_profile_is_chosen_unless_the_user_set_one():
-    env: dict[str, str] = {}
+    loopback = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env = dict(loopback)
     use_fastdds_profile(env)
     assert Path(env["FASTDDS_DEFAULT_PROFILES_FILE"]) == fastdds_profile()
-    mine = {"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/my_profile.xml"}
+    mine = {**loopback, "FASTDDS_DEFAULT_PROFILES_FILE": "/etc/my_profile.xml"}
     use_fastdds_profile(mine)
-    assert mine == {"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/my_profile.xml"}
-    none = {"FASTDDS_DEFAULT_PROFILES_FILE": ""}  # empty: Fast DDS's own defaults
+    assert mine["FASTDDS_DEFAULT_PROFILES_FILE"] == "/etc/my_profile.xml"
+    subnet = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}  # data on 127.0.0.1 would not reach other hosts
+    use_fastdds_profile(subnet)
+    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in subnet
+
+
+def test_empty_value_means_no_profile_here_and_in_child_processes():
+    none = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "FASTDDS_DEFAULT_PROFILES_FILE": ""}
     use_fastdds_profile(none)                      # passed on to child processes as it is
-    assert none == {"FASTDDS_DEFAULT_PROFILES_FILE": ""}
-    use_fastdds_profile(none, drop_empty=True)     # and not given to Fast DDS as an empty path
-    assert none == {}
+    assert none["FASTDDS_DEFAULT_PROFILES_FILE"] == ""
+    use_fastdds_profile(none, drop_empty=True)     # not given to Fast DDS as an empty path...
+    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in none and none[NO_PROFILE_MARKER] == "1"
+    child = dict(none)
+    use_fastdds_profile(child)                     # ...and a child of that process keeps the choice
+    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in child
 
 
 def test_profile_makes_the_default_participant_receive_on_udp_loopback():

@@ -62,18 +62,20 @@ def test_bad_stack_options(kwargs, field):
 
 def test_parameter_overrides_reach_the_named_executable_only():
     stack = build_stack(load_scenario(ROOT / "config" / "paper.yaml"))
-    stack.override(["gpi_controller:qos.state_depth=1", "u_max=[2.0]", "lqr_controller:name=lqr2"])
+    unknown = stack.override(["gpi_controller:qos.state_depth=1", "u_max=[2]", " plant_sim : rate_hz = 500 "])
+    assert unknown == ["gpi_controller:qos.state_depth=1", "u_max=[2]"]  # not set by the stack before
     for spec in stack.nodes:
-        assert spec.parameters["u_max"] == [2.0]
+        assert spec.parameters["u_max"] == [2]
         assert ("qos.state_depth" in spec.parameters) == (spec.executable == "gpi_controller")
         if spec.executable == "gpi_controller":
             assert spec.parameters["qos.state_depth"] == 1
-        if spec.executable == "lqr_controller":
-            assert spec.parameters["name"] == "lqr2"
+        if spec.executable == "plant_sim":  # a float parameter stays a float (ROS types are strict)
+            assert spec.parameters["rate_hz"] == 500.0 and isinstance(spec.parameters["rate_hz"], float)
     assert "&id" not in yaml.safe_dump(stack.params_document())  # no shared objects (YAML anchors)
 
 
-@pytest.mark.parametrize("text", ["nonsense", "=1", "recorderx:depth=1", "gpi_controller:x=[1,"])
+@pytest.mark.parametrize("text", ["nonsense", "=1", ":u_max=1", "recorderx:depth=1", "gpi_controller:x=[1,",
+                                  "plant_sim:rate_hz=~", "plant_sim:rate_hz={a: 1}"])
 def test_bad_parameter_overrides(text):
     stack = build_stack(load_scenario(ROOT / "config" / "paper.yaml"))
     with pytest.raises(ConfigError) as err:

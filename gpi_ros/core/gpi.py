@@ -327,7 +327,7 @@ class GpiLearner(WindowedLearner):
         They are only a policy here, not a value estimate of the current data: change
         detection resumes after the next fitted window, and a restart still returns to ``W0``.
         """
-        self.weights = as_vector(weights, "weights", self.L)
+        self.weights = as_vector(weights, "weights", self.L).copy()  # (own array: never changed in place)
         self._value_of = None
         self._detector.reset()
         self._set_gain()
@@ -553,7 +553,8 @@ class GpiLearner(WindowedLearner):
 
     def _positive_definite(self, W: np.ndarray) -> bool:
         if isinstance(self.basis, QuadraticBasis):  # Cholesky exists iff P is positive definite
-            return lapack.dpotrf(self.basis.to_matrix(W))[1] == 0  # (LAPACK directly: 1.6 µs, not 6)
+            # (LAPACK directly: 1.6 µs, not 6; W is finite here, _fit checks it: dpotrf can pass a NaN)
+            return lapack.dpotrf(self.basis.to_matrix(W))[1] == 0
         S = self._stats
         idx = S.indices(self._fit_rows)
         values = np.concatenate((S.phi_start[idx], S.phi_end[idx])) @ W
@@ -571,20 +572,23 @@ def least_squares(Phi: np.ndarray, Psi: np.ndarray) -> tuple[np.ndarray, float, 
 
     Singular values below ``max(shape) · eps · s_max`` (numpy.linalg.pinv's cutoff) are
     treated as zero, as the pseudoinverse does. One LAPACK ``dgelss`` call (SVD least
-    squares) gives all three: about 18 µs for the paper's 30 x 10 system, against 32 µs
+    squares) gives all three: 16-18 µs for the paper's 30 x 10 system, against 32 µs
     for ``numpy.linalg.svd`` alone.
 
     Raises
     ------
     numpy.linalg.LinAlgError
-        If the SVD does not converge (e.g. non-finite data).
+        If LAPACK fails: the SVD does not converge (e.g. a NaN in the data) or an argument is
+        illegal (e.g. no rows). Callers check the data are finite first (an infinity gives
+        NaN weights, not an error).
     """
     rows, L = Phi.shape
     rhs = np.zeros(max(rows, L))  # dgelss returns the solution in the first L entries
     rhs[:rows] = Psi
     _, solution, svals, rank, _, info = lapack.dgelss(Phi, rhs, cond=max(rows, L) * _EPS)
     if info != 0:
-        raise np.linalg.LinAlgError(f"least squares: SVD did not converge (LAPACK dgelss info = {info})")
+        what = "SVD did not converge" if info > 0 else f"illegal argument {-info}"
+        raise np.linalg.LinAlgError(f"least squares: {what} (LAPACK dgelss info = {info})")
     smallest = svals[min(rows, L) - 1]
     cond = float(svals[0] / smallest) if smallest > 0 else float("inf")
     return solution[:L].copy(), cond, int(rank)

@@ -68,9 +68,10 @@ def declare_state_qos(node: Node, stream: QoSProfile) -> QoSProfile:
     queued, stale samples arrives late. ``1``: the controller acts on the newest sample only
     and answers it at once; the periods it skipped reach the learner as one longer step with
     the last input held, which is wrong data for the learner when the input changed. Measured
-    (bench/realtime.py, docs/benchmarks.md): at 1 kHz ``1`` about halves the missed periods
-    and brings the p99 state-to-answer latency from several ms to 0.5 ms; the realtime
-    paper demo with ``1`` ended with a 6 % gain error instead of learning what lockstep learns.
+    (bench/realtime.py, docs/benchmarks.md): at 1 kHz ``1`` shortens the backlog of late
+    answers (p99 over every answer 1.2-3.2 ms instead of 4-287 ms with separate processes)
+    without a measurable change in the missed periods; two realtime paper demos with ``1``
+    ended with 6.1 % and 1.4 % gain errors where ``0`` learns what lockstep learns.
     In lockstep one sample is in flight at a time and both are the same.
     """
     depth = declare(node, "qos.state_depth", 0, "controllers: history depth of the state subscription "
