@@ -409,10 +409,10 @@ class GpiLearner(WindowedLearner):
         events: list[LearnerEvent] = []
         if self.config.mode == "robust":
             self._store_own_row(self._stats.last)
-        if self.config.mode == "robust" and self._value_of is not None:
-            restart = self._detect(t, self._stats.last)
-            if restart is not None:
-                return [restart], True
+            if self._value_of is not None:
+                restart = self._detect(t, self._stats.last)
+                if restart is not None:
+                    return [restart], True
         if last:
             events.append(self._decide(t))
         else:
