@@ -27,6 +27,7 @@ import time
 import numpy as np
 import rclpy
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -43,6 +44,8 @@ from gpi_ros_interfaces.srv import InjectDamage, ResetPlant, SelectController
 from .simulator import PlantSimulator, Sample, damping_gain
 
 CLOCK_MODES = ("realtime", "lockstep")
+NO_WAIT = Duration(seconds=0)
+LINGER_MIN_S = 1.0  # after the last sample, before the acknowledgements are checked
 
 
 class TimingRecorder:
@@ -121,9 +124,9 @@ class PlantSimNode(Node):
         self.wake_margin = declare(self, "wake_margin", 0.0003, "realtime: seconds before a tick at which the "
                                    "loop stops sleeping in the executor and polls (executor wake-up overshoot)",
                                    read_only=True)
-        self.exit_linger = declare(self, "exit_linger", 1.0, "with exit_when_done: seconds the node keeps "
-                                   "serving after the last sample, so subscribers (a recorder) receive everything",
-                                   read_only=True)
+        self.exit_linger = declare(self, "exit_linger", 5.0, "with exit_when_done: at most this many seconds "
+                                   "the node keeps serving after the last sample, until every reliable subscriber "
+                                   "(a recorder) has acknowledged every state", read_only=True)
         self.stats_file = declare(self, "stats_file", "", "write timing statistics (JSON) here at the end of the "
                                   "run: periods, missed, jitter, latency, CPU", read_only=True)
         self.min_subscribers = declare(self, "min_subscribers", 1,
@@ -378,9 +381,13 @@ def run_plants(executor, plants: list[PlantSimNode]) -> None:
         return all(p._finished and p.exit_when_done for p in plants)
 
     def linger() -> None:  # let the subscribers take what is still in flight before the writers go
-        end = time.monotonic() + max(p.exit_linger for p in plants)
+        start = time.monotonic()
+        end = start + max(p.exit_linger for p in plants)
         while rclpy.ok() and time.monotonic() < end:
-            spin_once(0.01)
+            spin_once(0.01)  # at least LINGER_MIN_S (the nodes composed with the plants answer too),
+            if time.monotonic() - start >= min(LINGER_MIN_S, end - start) and \
+                    all(p.state_pub.wait_for_all_acked(NO_WAIT) for p in plants):  # then until acknowledged
+                return
 
     if plants[0].mode == "lockstep":
         while rclpy.ok() and not done():
