@@ -43,10 +43,12 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     import os
 
-    from gpi_ros.process import node_command, ros_environment
+    from gpi_ros.process import describe_dds, node_command, ros_environment
 
     command = node_command(args.node, args=args.node_args)
-    os.execve(command[0], command, ros_environment())
+    env = ros_environment()
+    print(f"gpi-ros run {args.node}: {describe_dds(env)}", file=sys.stderr, flush=True)
+    os.execve(command[0], command, env)
     return 0  # not reached
 
 

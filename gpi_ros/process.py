@@ -1,8 +1,10 @@
 """Starting and stopping ROS 2 node processes (the pip-only stand-in for ``ros2 launch``).
 
-Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (loopback only),
-the caller's ``ROS_DOMAIN_ID`` and the Fast DDS profile ``config/fastdds_profile.xml``
-(unless ``FASTDDS_DEFAULT_PROFILES_FILE`` is set; an empty value means none);
+Every process gets the user's ``ROS_AUTOMATIC_DISCOVERY_RANGE`` (``LOCALHOST``, loopback only,
+when it is not set), the caller's ``ROS_DOMAIN_ID`` and a Fast DDS profile: with loopback
+discovery ``config/fastdds_profile.xml``, with any other range (several hosts)
+``config/fastdds_network.xml`` (unless ``FASTDDS_DEFAULT_PROFILES_FILE`` is set; an empty value
+means none); :func:`describe_dds` says what a process uses;
 stopping is always bounded: SIGINT, then SIGTERM, then SIGKILL, each with a deadline.
 Only the processes this module started are signalled, by PID.
 """
@@ -30,22 +32,34 @@ NODE_MODULES = {
 #: Fast DDS profile of the node processes: user data over UDP loopback, not shared memory, so a
 #: crashed subscriber cannot block a publisher for a second (see the file and docs/reliability.md).
 FASTDDS_PROFILE_NAME = "fastdds_profile.xml"
+#: Fast DDS profile with any other discovery range (several hosts): UDPv4 only, no shared memory
+#: (no crashed-reader stall, and namespaces of one machine cannot bypass their network), short
+#: heartbeats so that a lost packet is repaired within milliseconds (docs/deployment.md).
+FASTDDS_NETWORK_PROFILE_NAME = "fastdds_network.xml"
 
 
-def fastdds_profile() -> Path | None:
-    """``config/fastdds_profile.xml`` of the source tree, else of the installed package's share
+def fastdds_profile(name: str = FASTDDS_PROFILE_NAME) -> Path | None:
+    """``config/<name>`` of the source tree, else of the installed package's share
     directory (the ament index of a colcon install, or this interpreter's prefix)."""
-    candidates = [Path(__file__).resolve().parents[1] / "config" / FASTDDS_PROFILE_NAME]
+    candidates = [Path(__file__).resolve().parents[1] / "config" / name]
     try:
         from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
         try:
-            candidates.append(Path(get_package_share_directory("gpi_ros")) / "config" / FASTDDS_PROFILE_NAME)
+            candidates.append(Path(get_package_share_directory("gpi_ros")) / "config" / name)
         except PackageNotFoundError:
             pass
     except ImportError:  # not a ROS environment
         pass
-    candidates.append(Path(sys.prefix) / "share" / "gpi_ros" / "config" / FASTDDS_PROFILE_NAME)
+    candidates.append(Path(sys.prefix) / "share" / "gpi_ros" / "config" / name)
     return next((c for c in candidates if c.is_file()), None)
+
+
+def network_fastdds_profile() -> Path:
+    """``config/fastdds_network.xml`` (the multi-host profile); FileNotFoundError when it is missing."""
+    profile = fastdds_profile(FASTDDS_NETWORK_PROFILE_NAME)
+    if profile is None:
+        raise FileNotFoundError(f"{FASTDDS_NETWORK_PROFILE_NAME} not found in the source tree or the package share")
+    return profile
 
 
 #: Set (to "1") when the user asked for no profile (an empty FASTDDS_DEFAULT_PROFILES_FILE) in a
@@ -56,8 +70,9 @@ NO_PROFILE_MARKER = "GPI_ROS_NO_FASTDDS_PROFILE"
 def use_fastdds_profile(env: MutableMapping[str, str], drop_empty: bool = False) -> None:
     """Point ``FASTDDS_DEFAULT_PROFILES_FILE`` at the project's profile unless it is set.
 
-    Only with loopback discovery (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``): the profile
-    puts the data on 127.0.0.1, which other hosts cannot reach. A value set but empty means
+    With loopback discovery (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) the loopback profile
+    (data on 127.0.0.1, which other hosts cannot reach); with any other range the network
+    profile (UDPv4 on every interface, no shared memory). A value set but empty means
     no profile at all (Fast DDS's defaults); it is passed on to child processes as it is,
     and removed (``drop_empty``) in the process about to create its DDS participant, since
     Fast DDS would report an error parsing an empty path; :data:`NO_PROFILE_MARKER` then
@@ -65,11 +80,13 @@ def use_fastdds_profile(env: MutableMapping[str, str], drop_empty: bool = False)
     """
     value = env.get("FASTDDS_DEFAULT_PROFILES_FILE")
     if value is None:
-        if env.get(NO_PROFILE_MARKER) == "1" or env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST":
+        if env.get(NO_PROFILE_MARKER) == "1":
             return
-        profile = fastdds_profile()
+        name = FASTDDS_PROFILE_NAME if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST" \
+            else FASTDDS_NETWORK_PROFILE_NAME
+        profile = fastdds_profile(name)
         if profile is None:
-            print(f"gpi_ros: warning: {FASTDDS_PROFILE_NAME} not found; Fast DDS defaults "
+            print(f"gpi_ros: warning: {name} not found; Fast DDS defaults "
                   "(shared memory) are used", file=sys.stderr)
             return
         env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(profile)
@@ -80,16 +97,31 @@ def use_fastdds_profile(env: MutableMapping[str, str], drop_empty: bool = False)
 
 def local_ros_defaults() -> None:
     """For a process about to call ``rclpy.init``: loopback discovery unless the user chose
-    otherwise, and the project's Fast DDS profile (:func:`use_fastdds_profile`)."""
+    otherwise, and the project's Fast DDS profile (:func:`use_fastdds_profile`). A process that
+    talks beyond loopback says so on stderr (:func:`describe_dds`)."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     use_fastdds_profile(os.environ, drop_empty=True)
+    if os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] != "LOCALHOST" or os.environ.get("ROS_STATIC_PEERS"):
+        print(f"gpi_ros: {describe_dds(os.environ)}", file=sys.stderr, flush=True)
+
+
+def describe_dds(env: Mapping[str, str]) -> str:
+    """One line saying which DDS settings ``env`` gives a node process (domain, discovery, profile)."""
+    profile = env.get("FASTDDS_DEFAULT_PROFILES_FILE")
+    if profile is None:
+        profile = "none (Fast DDS defaults)" if env.get(NO_PROFILE_MARKER) == "1" else "none found"
+    return (f"DDS: ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0 (unset)')}, "
+            f"ROS_AUTOMATIC_DISCOVERY_RANGE={env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'unset (SUBNET)')}, "
+            f"ROS_STATIC_PEERS={env.get('ROS_STATIC_PEERS') or 'none'}, "
+            f"FASTDDS_DEFAULT_PROFILES_FILE={profile or 'empty (Fast DDS defaults)'}")
 
 
 def ros_environment(domain_id: int | None = None, extra: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Environment for a node process: loopback discovery, the domain id, unbuffered output,
-    ``extra`` (applied last), then the Fast DDS profile (:func:`use_fastdds_profile`)."""
+    """Environment for a node process: the user's discovery range (``LOCALHOST`` when unset),
+    the domain id, unbuffered output, ``extra`` (applied last), then the Fast DDS profile
+    (:func:`use_fastdds_profile`)."""
     env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env["PYTHONUNBUFFERED"] = "1"
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(int(domain_id))

@@ -199,6 +199,7 @@ class PlantSimNode(Node):
         self._started = True
         self.sim.mark_started(time.time())
         self._publish(self.sim.initial_sample())
+        self.get_logger().info("run started: sample 0 published")  # harnesses time their faults from here
 
     def _on_progress(self) -> None:
         msg = Clock()

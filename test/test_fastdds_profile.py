@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from gpi_ros.process import NO_PROFILE_MARKER, ProcessGroup, fastdds_profile, use_fastdds_profile
+from gpi_ros.process import (NO_PROFILE_MARKER, ProcessGroup, describe_dds, fastdds_profile, network_fastdds_profile,
+                             ros_environment, use_fastdds_profile)
 
 NS = {"dds": "http://www.eprosima.com"}
 
@@ -26,9 +27,34 @@ def test_profile_is_chosen_unless_the_user_set_one():
     mine = {**loopback, "FASTDDS_DEFAULT_PROFILES_FILE": "/etc/my_profile.xml"}
     use_fastdds_profile(mine)
     assert mine["FASTDDS_DEFAULT_PROFILES_FILE"] == "/etc/my_profile.xml"
-    subnet = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}  # data on 127.0.0.1 would not reach other hosts
-    use_fastdds_profile(subnet)
-    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in subnet
+    subnet = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}  # data on 127.0.0.1 would not reach other hosts:
+    use_fastdds_profile(subnet)                            # the network profile instead
+    assert Path(subnet["FASTDDS_DEFAULT_PROFILES_FILE"]) == network_fastdds_profile()
+
+
+def test_launcher_environment_respects_the_users_discovery_range(monkeypatch):
+    # issue 14: ros_environment forced LOCALHOST over the user's SUBNET, so hosts never connected
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
+    monkeypatch.delenv("FASTDDS_DEFAULT_PROFILES_FILE", raising=False)
+    env = ros_environment(41)
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    assert Path(env["FASTDDS_DEFAULT_PROFILES_FILE"]) == network_fastdds_profile()
+    assert "ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET" in describe_dds(env) and "fastdds_network.xml" in describe_dds(env)
+    monkeypatch.delenv("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    assert ros_environment(41)["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"  # the default stays loopback
+
+
+def test_network_profile_uses_udpv4_only_and_short_heartbeats():
+    root = ET.parse(network_fastdds_profile()).getroot()
+    participant = root.find("dds:profiles/dds:participant", NS)
+    assert participant.get("is_default_profile") == "true"
+    assert participant.find("dds:rtps/dds:useBuiltinTransports", NS).text == "false"  # no shared memory
+    ids = [t.text for t in participant.findall("dds:rtps/dds:userTransports/dds:transport_id", NS)]
+    kinds = {d.find("dds:transport_id", NS).text: d.find("dds:type", NS).text
+             for d in root.findall("dds:profiles/dds:transport_descriptors/dds:transport_descriptor", NS)}
+    assert [kinds[i] for i in ids] == ["UDPv4"]
+    period = root.find("dds:profiles/dds:data_writer/dds:times/dds:heartbeat_period", NS)
+    assert int(period.find("dds:sec", NS).text) == 0 and int(period.find("dds:nanosec", NS).text) <= 20_000_000
 
 
 def test_empty_value_means_no_profile_here_and_in_child_processes():
