@@ -19,6 +19,12 @@ becomes one :class:`~gpi_ros.core.runner.Trajectory`:
 * phases = the revisions of ``NS/plant_params`` (start = its stamp, ``A``, ``B``,
   ``Q``, ``R`` from ``a``, ``b``, ``q``, ``r``).
 
+Interruptions: every run of samples the plant drove with its fail-safe damping law
+(``FLAG_FAILSAFE``: start, end, how long the selected controller had been silent before, on the
+plant's clock), and every silence of a recorded stream (``NS/state``; ``NS/command`` per source)
+longer than 20 of its median intervals and 50 ms, by the recorder's reception times (a
+partition of the network, a crashed or stalled controller), with the simulation times around it.
+
 Writes ``summary.json``, ``summary.md``, the figures of :func:`gpi_ros.figures.plot_all`
 (all plants side by side; phase lines of the first plant) and ``latency.png``
 (closed-loop latency ``PlantState.command_latency``: state publication to command
@@ -48,8 +54,13 @@ from gpi_ros.report import write_summary
 STATE_TYPE = "gpi_ros_interfaces/msg/PlantState"
 STATUS_TYPE = "gpi_ros_interfaces/msg/GpiStatus"
 PARAMS_TYPE = "gpi_ros_interfaces/msg/PlantParams"
+COMMAND_TYPE = "gpi_ros_interfaces/msg/ForceCommand"
+#: A stream is silent when nothing arrived for this many median intervals, and at least SILENCE_MIN_S.
+SILENCE_INTERVALS = 20
+SILENCE_MIN_S = 0.05
 #: Relative residual below which ``u_k = -K x_{k-1}`` counts as an exact fixed linear law.
 GAIN_FIT_TOLERANCE = 1e-6
+FLAG_FAILSAFE = 4                 # PlantState.FLAG_FAILSAFE
 _FLAGS_NOT_FEEDBACK = 4 | 8 | 16  # FLAG_FAILSAFE | FLAG_SATURATED | FLAG_SWITCHED
 FAILSAFE = "failsafe"            # PlantState.SOURCE_FAILSAFE
 
@@ -78,6 +89,8 @@ class PlantRun:
     revisions: list[int]
     topic_counts: dict[str, int] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    failsafe: list[dict] = field(default_factory=list)   #: fail-safe intervals (:func:`failsafe_intervals`)
+    silences: list[dict] = field(default_factory=list)   #: stream silences (:func:`stream_silences`)
 
 
 def analyze(bags: Sequence[Path], out: Path) -> dict:
@@ -116,22 +129,90 @@ def load_plants(info: BagInfo) -> list[PlantRun]:
         return []
     topics = {}
     for ns in namespaces:
-        for leaf, typ in (("state", STATE_TYPE), ("gpi_status", STATUS_TYPE), ("plant_params", PARAMS_TYPE)):
+        for leaf, typ in (("state", STATE_TYPE), ("gpi_status", STATUS_TYPE), ("plant_params", PARAMS_TYPE),
+                          ("command", COMMAND_TYPE)):
             topic = _join(ns, leaf)
             if info.topics.get(topic) == typ:
                 topics[topic] = (ns, leaf)
     states, statuses, params = defaultdict(list), defaultdict(list), defaultdict(list)
+    received: dict[tuple[str, str], list[int]] = defaultdict(list)  # (topic, source) -> log times (ns)
     sinks = {"state": states, "gpi_status": statuses, "plant_params": params}
     for item in read_bag(info.path, topics):
         ns, leaf = topics[item.topic]
+        if leaf == "command":
+            received[(item.topic, item.msg.source)].append(item.log_time_ns)
+            continue
+        if leaf == "state":
+            received[(item.topic, "")].append(item.log_time_ns)
         sinks[leaf][ns].append(item.msg)
     runs = []
     for ns in namespaces:
         if not states[ns]:
             continue
         counts = {t: c for t, c in info.counts.items() if _namespace(t) == ns or t.startswith(_join(ns, ""))}
-        runs.append(_plant_run(info.path, ns, states[ns], statuses[ns], params[ns], counts))
+        run = _plant_run(info.path, ns, states[ns], statuses[ns], params[ns], counts)
+        state_log = np.asarray(received[(_join(ns, "state"), "")], float) * 1e-9
+        sim = np.array([_seconds(m.header.stamp) for m in states[ns]])
+        streams = {key: np.asarray(v, float) * 1e-9 for key, v in received.items() if _namespace(key[0]) == ns}
+        run.silences = stream_silences(streams, state_log, sim, info.start_ns * 1e-9)
+        runs.append(run)
     return runs
+
+
+def failsafe_intervals(seq: np.ndarray, t: np.ndarray, published: np.ndarray, flags: np.ndarray,
+                       on_time: np.ndarray) -> list[dict]:
+    """The runs of consecutive samples with ``FLAG_FAILSAFE`` (samples in seq order).
+
+    For each: simulation ``start``/``end`` (the last fail-safe sample), ``samples``, and
+    ``silent_before_s``: the plant's publication time of the first fail-safe sample minus that of
+    the last earlier sample a controller drove with an on-time command (both on the plant's
+    clock: the selected controller's silence that triggered it, ≈ ``failsafe.timeout`` plus a
+    period; None when no such sample precedes it).
+    """
+    failsafe = (flags & FLAG_FAILSAFE) != 0
+    if not failsafe.any():
+        return []
+    edges = np.diff(np.r_[0, failsafe.astype(np.int8), 0])
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    driven = ~failsafe & on_time
+    intervals = []
+    for a, b in zip(starts, ends):
+        before = np.flatnonzero(driven[:a])
+        intervals.append({"start": float(t[a]), "end": float(t[b]), "samples": int(b - a + 1),
+                          "first_seq": int(seq[a]), "last_seq": int(seq[b]),
+                          "silent_before_s": float(published[a] - published[before[-1]]) if before.size else None})
+    return intervals
+
+
+def stream_silences(streams: dict[tuple[str, str], np.ndarray], state_log: np.ndarray, sim: np.ndarray,
+                    bag_start: float) -> list[dict]:
+    """Silences of recorded streams, by the recorder's reception times (s).
+
+    ``streams`` maps ``(topic, source)`` (source "" for the state stream) to reception times.
+    A silence is a gap longer than :data:`SILENCE_INTERVALS` median intervals and
+    :data:`SILENCE_MIN_S`; it is reported with its reception times relative to the bag start
+    and the simulation times of the states received around it (``state_log``, ``sim``).
+    """
+    order = np.argsort(state_log)
+    state_log, sim = state_log[order], sim[order]
+
+    def sim_at(when: float) -> float | None:
+        if state_log.size == 0:
+            return None
+        return float(sim[min(int(np.searchsorted(state_log, when)), state_log.size - 1)])
+
+    silences = []
+    for (topic, source), times in sorted(streams.items()):
+        times = np.sort(times)
+        if times.size < 3:
+            continue
+        gaps = np.diff(times)
+        limit = max(SILENCE_MIN_S, SILENCE_INTERVALS * float(np.median(gaps)))
+        for i in np.flatnonzero(gaps > limit):
+            silences.append({"topic": topic, "source": source, "from_s": float(times[i] - bag_start),
+                             "to_s": float(times[i + 1] - bag_start), "duration_s": float(gaps[i]),
+                             "sim_from": sim_at(times[i]), "sim_to": sim_at(times[i + 1])})
+    return silences
 
 
 def _plant_run(bag: Path, ns: str, states: list, statuses: list, params: list, counts: dict) -> PlantRun:
@@ -167,10 +248,12 @@ def _plant_run(bag: Path, ns: str, states: list, statuses: list, params: list, c
         if K is not None:
             traj.initial_gain = traj.final_gain = K
             gain_source = "fit u_k = -K x_(k-1)"
+    published = np.array([_seconds(m.publish_stamp) for m in states])
     return PlantRun(bag=bag, namespace=ns, name=ns, trajectory=traj, phases=phases, Q=Q, R=R,
                     rate_hz=1.0 / dt if dt > 0 else 0.0, seq=seq, latency=latency,
                     missed_periods=int(states[-1].missed_periods), applied=dict(applied), gain_source=gain_source,
-                    revisions=revisions, topic_counts=counts, warnings=warnings)
+                    revisions=revisions, topic_counts=counts, warnings=warnings,
+                    failsafe=failsafe_intervals(seq, t, published, flags, on_time))
 
 
 def _phases(params: list, n: int, m: int, t0: float, end: float,
@@ -266,6 +349,9 @@ def _summary(infos: list[BagInfo], runs: list[PlantRun]) -> dict:
             "phases": [_phase_dict(p, rev, run.Q, run.R) for p, rev in
                        zip(run.phases, run.revisions or [None] * len(run.phases))],
             "message_counts": run.topic_counts, "warnings": run.warnings,
+            "failsafe": {"intervals": run.failsafe, "samples": int(sum(i["samples"] for i in run.failsafe)),
+                         "share": float(sum(i["samples"] for i in run.failsafe)) / max(1, len(run.seq))},
+            "silences": run.silences,
         })
         controllers[run.name] = block
     starts = [[p.start for p in r.phases] for r in runs]
@@ -294,7 +380,30 @@ def _phase_dict(phase: Phase, revision: int | None, Q: np.ndarray, R: np.ndarray
 def format_tables(summary: dict) -> str:
     """The performance table (J per phase, gains, detection) and the timing table, as plain text."""
     perf, timing = _table_rows(summary)
-    return _plain(*perf) + "\n\n" + _plain(*timing)
+    text = _plain(*perf) + "\n\n" + _plain(*timing)
+    interruptions = _interruption_rows(summary)
+    return text + ("\n\n" + _plain(*interruptions) if interruptions[1] else "")
+
+
+def _interruption_rows(summary: dict) -> tuple[list[str], list[list[str]]]:
+    """Fail-safe intervals and stream silences of every plant, in time order."""
+    heads = ["plant", "what", "sim time", "duration", "detail"]
+    rows = []
+    for name, c in summary["controllers"].items():
+        dt = 1.0 / c["rate_hz"] if c["rate_hz"] else 0.0
+        items = []
+        for i in c.get("failsafe", {}).get("intervals", []):
+            items.append((i["start"], [name, "fail-safe", f"{i['start']:.3f}-{i['end'] + dt:.3f} s",
+                                       f"{i['samples'] * dt:.3f} s", "after the selected controller was silent "
+                                       + _fmt(i["silent_before_s"] and 1e3 * i["silent_before_s"], ".1f", " ms")
+                                       + " (plant clock)"]))
+        for g in c.get("silences", []):
+            what = f"{g['topic']} silent" + (f" ({g['source']})" if g["source"] else "")
+            when = "-" if g["sim_from"] is None else f"{g['sim_from']:.3f}-{g['sim_to']:.3f} s"
+            items.append((g["sim_from"] or 0.0, [name, what, when, f"{g['duration_s']:.3f} s",
+                                                 f"received at {g['from_s']:.3f}-{g['to_s']:.3f} s of the bag"]))
+        rows += [row for _, row in sorted(items, key=lambda item: item[0])]
+    return heads, rows
 
 
 def format_markdown(summary: dict) -> str:
@@ -308,7 +417,11 @@ def format_markdown(summary: dict) -> str:
                               "-" if b["recorder_counts"] is None else str(b["recorder_counts"].get(t, "-"))]
                              for b in summary["bags"] for t, c in sorted(b["message_counts"].items())])]
     lines += ["", "## Performance (J per phase, gain error at each phase end, stability per phase)", "",
-              _markdown(*perf), "", "## Timing", "", _markdown(*timing), "", "## Phases", ""]
+              _markdown(*perf), "", "## Timing", "", _markdown(*timing), ""]
+    interruptions = _interruption_rows(summary)
+    if interruptions[1]:
+        lines += ["## Fail-safe and silent streams", "", _markdown(*interruptions), ""]
+    lines += ["## Phases", ""]
     for name, c in summary["controllers"].items():
         for i, p in enumerate(c["phases"]):
             K = "-" if p["K_opt"] is None else np.array2string(np.asarray(p["K_opt"]), precision=4)

@@ -14,8 +14,10 @@ the fault times), flags and ``controller`` of every state, the commands and the 
 
 from __future__ import annotations
 
+import copy
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -108,7 +110,7 @@ class HostRun:
     """
 
     def __init__(self, work: Path, stack: Stack, placement: str = "hosts", record: bool = True,
-                 composed: bool = False, domain_id: int = 41) -> None:
+                 composed: bool = False, domain_id: int = 41, profile: Path | None = None) -> None:
         if placement not in ("hosts", "one_namespace", "one_host"):
             raise ValueError(f"placement: expected hosts, one_namespace or one_host, got {placement!r}")
         self.work = Path(work)
@@ -126,7 +128,7 @@ class HostRun:
             self.group = ProcessGroup(self.log_dir, domain_id=domain_id)
         else:
             roles = ("structure", "workstation", "logger") if placement == "hosts" else ("structure", "spare")
-            self.testbed = Testbed(roles, self.log_dir, domain_id=domain_id)
+            self.testbed = Testbed(roles, self.log_dir, domain_id=domain_id, profile=profile)
         self.processes: dict[str, ManagedProcess] = {}
         self.loss_counters: dict = {}
 
@@ -145,13 +147,14 @@ class HostRun:
         self.processes[name] = proc
         return proc
 
-    def start_spec(self, spec, extra_params: Sequence[str] = ()) -> ManagedProcess:
-        """Start one node of the stack (its parameter file, then ``-p`` overrides)."""
+    def start_spec(self, spec, extra_params: Sequence[str] = (), name: str | None = None) -> ManagedProcess:
+        """Start one node of the stack (its parameter file, then ``-p`` overrides) as process ``name``
+        (default: the node's label)."""
         from gpi_ros.process import node_command
 
         what = "plant" if spec.executable == "plant_sim" else "controller"
         params = [a for p in extra_params for a in ("-p", p)]
-        return self.start(what, spec.label, node_command(spec.executable, spec.ros_args(self.params) + params))
+        return self.start(what, name or spec.label, node_command(spec.executable, spec.ros_args(self.params) + params))
 
     def run(self, faults: Sequence[Fault] = (), plant_params: Sequence[str] = (),
             controller_params: Sequence[str] = (), start_timeout: float = 90.0) -> RunRecord:
@@ -471,14 +474,14 @@ class LossResult:
 
 
 def measure_loss(work: Path, percent: float, learner: str = "gpi", rate_hz: float = 1000.0, duration: float = 15.0,
-                 failsafe_timeout: float = 0.25, domain_id: int = 41) -> LossResult:
+                 failsafe_timeout: float = 0.25, domain_id: int = 41, profile: Path | None = None) -> LossResult:
     """Run ``learner`` across the hosts with ``percent`` % of the workstation's packets dropped
     (each direction) from the start; the learner's convergence to K* and the share of periods
     on the fail-safe."""
     scenario = network_scenario([learner], rate_hz, duration)
     stack = build_stack(scenario, clock_mode="realtime")
     ns = stack.plants[0]
-    run = HostRun(work, stack, "hosts", domain_id=domain_id)
+    run = HostRun(work, stack, "hosts", domain_id=domain_id, profile=profile)
     run.testbed.set_loss("workstation", percent)
     record = run.run(plant_params=[f"failsafe.timeout:={failsafe_timeout}"])
     dropped = run.loss_counters.get("workstation", {})
@@ -493,11 +496,12 @@ def measure_loss(work: Path, percent: float, learner: str = "gpi", rate_hz: floa
     s = record.stats[ns]
     lat, ans = s["latency_us"], s["answer_latency_us"]
     failsafe = (states.flags & FLAG_FAILSAFE) != 0
-    tail = states.x[-max(1, int(rate_hz)):]
+    window = max(1, int(2 * rate_hz))  # stable: |x| of the last 2 s no larger than of the first 2 s
+    stable = bool(np.all(np.isfinite(states.x)) and np.max(np.abs(states.x[-window:])) <= np.max(np.abs(states.x[:window])))
     return LossResult(learner, percent, len(states.seq), int(s["missed_periods"]),
                       float(np.count_nonzero(failsafe)) / len(states.seq), error,
                       sum(st.event == "update" for st in statuses), sum(st.event == "restart" for st in statuses),
-                      bool(np.max(np.abs(tail)) < np.max(np.abs(states.x[0])) and np.all(np.isfinite(states.x))),
+                      stable,
                       (1e-3 * lat["p50"], 1e-3 * lat["p99"]), (1e-3 * ans["p50"], 1e-3 * ans["p99"]), dropped,
                       int(states.seq[-1] - states.seq[0] + 1 - len(states.seq)),
                       int(np.setdiff1d(states.seq[:-1], answered).size))
@@ -511,6 +515,7 @@ class CrashResult:
     failsafe_after_s: float | None       #: kill -> first fail-safe sample (plant clock)
     failsafe_timeout: float
     restarted_after_s: float             #: kill -> restart command issued
+    node_up_after_s: float | None        #: restart issued -> the restarted node built (its log line: Python, rclpy)
     drives_again_after_s: float | None   #: restart issued -> first sample driven by the controller again
     saved_gain: list[float]
     resumed_gain: list[float] | None     #: gain of the restarted controller's first gpi_status
@@ -546,7 +551,7 @@ def measure_crash(work: Path, rate_hz: float = 1000.0, failsafe_timeout: float =
 
     def restart(r: HostRun) -> str:
         marks["restart"] = time.time()
-        r.start_spec(spec, ["resume:=true"]).name  # noqa: B018
+        r.start_spec(spec, ["resume:=true"], name=f"{spec.label}_restarted")
         return "restart"
 
     record = run.run([Fault(kill_at, kill), Fault(kill_at + restart_after, restart)],
@@ -558,8 +563,10 @@ def measure_crash(work: Path, rate_hz: float = 1000.0, failsafe_timeout: float =
     t_restart = float(np.interp(marks["restart"], states.published, states.t))
     later = [s for s in read_statuses(record.bag, ns) if s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec
              >= t_restart]
+    up = re.search(r"\[INFO\] \[(\d+\.\d+)\] \[[^]]*\]: gpi_controller ",
+                   run.processes[f"{spec.label}_restarted"].log())
     return CrashResult(float(states.published[after[0]] - marks["kill"]) if after.size else None, failsafe_timeout,
-                       marks["restart"] - marks["kill"],
+                       marks["restart"] - marks["kill"], float(up.group(1)) - marks["restart"] if up else None,
                        float(states.published[back[0]] - marks["restart"]) if back.size else None,
                        saved["gain"], list(later[0].gain) if later else None,
                        int(later[0].iteration) if later else None)
@@ -590,8 +597,8 @@ def measure_many(work: Path, plants: int, placement: str = "hosts", rate_hz: flo
     nodes = []
     for i in range(plants):
         for spec in one.nodes:
-            copy = type(spec)(spec.executable, f"/p{i}", spec.node_name, dict(spec.parameters), list(spec.remaps))
-            nodes.append(copy)
+            nodes.append(type(spec)(spec.executable, f"/p{i}", spec.node_name, copy.deepcopy(spec.parameters),
+                                    list(spec.remaps)))
     stack = Stack(scenario, "side_by_side", "realtime", nodes, [f"/p{i}" for i in range(plants)],
                   {f"gpi{i}": f"/p{i}" for i in range(plants)})
     run = HostRun(work, stack, placement, record=False, composed=True, domain_id=domain_id)

@@ -109,10 +109,13 @@ class Testbed:
         (unicast discovery, as on networks without multicast).
     subnet
         IPv4 subnet of the emulated network (private; it exists only inside the namespaces).
+    profile
+        Fast DDS profile of the processes (default: ``config/fastdds_network.xml``).
     """
 
     def __init__(self, roles: Sequence[str] = DEFAULT_ROLES, log_dir: str | Path | None = None,
-                 domain_id: int = 41, discovery: str = "subnet", subnet: str = DEFAULT_SUBNET) -> None:
+                 domain_id: int = 41, discovery: str = "subnet", subnet: str = DEFAULT_SUBNET,
+                 profile: str | Path | None = None) -> None:
         if len(roles) < 2 or len(set(roles)) != len(roles) or not all(re.fullmatch(r"[a-z][a-z0-9]{0,11}", r)
                                                                       for r in roles):
             raise ValueError(f"roles: expected 2 or more distinct lower-case names (<= 12 chars), got {list(roles)}")
@@ -124,6 +127,7 @@ class Testbed:
         remove_stale_namespaces()
         self.domain_id = int(domain_id)
         self.discovery = discovery
+        self.profile = Path(profile) if profile else network_fastdds_profile()
         self.prefix = f"{NAME_PREFIX}-{os.getpid()}"
         self.switch = f"{self.prefix}-sw"
         hosts = list(network.hosts())
@@ -180,7 +184,7 @@ class Testbed:
         the emulated network, and the project's network Fast DDS profile (UDPv4 only)."""
         host = self.hosts[role]
         env = {"ROS_DOMAIN_ID": str(self.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
-               "FASTDDS_DEFAULT_PROFILES_FILE": str(network_fastdds_profile())}
+               "FASTDDS_DEFAULT_PROFILES_FILE": str(self.profile)}
         if self.discovery == "static_peers":
             env["ROS_STATIC_PEERS"] = ";".join(h.address for h in self.hosts.values() if h is not host)
         return env
