@@ -44,13 +44,14 @@ import os, sys; _p = [x for x in os.environ.get('AMENT_PREFIX_PATH', '').split(o
 endef
 export AMENT_PTH
 
-.PHONY: help bootstrap deps interfaces package test demo bench clean
+.PHONY: help bootstrap deps interfaces package nftables test demo bench clean
 
 help:
 	@echo "gpi_ros targets:"
 	@echo "  make bootstrap   create $(VENV), install pinned deps, build the interfaces, install gpi_ros (-e)"
 	@echo "  make interfaces  (re)build and install the gpi_ros_interfaces package (msg_defs/) into $(VENV)"
 	@echo "  make test        bootstrap, then run the tests (PYTEST_ARGS='...' for extra pytest args)"
+	@echo "  make nftables    install nft (apt-get, as root) for the emulated-hosts tests and bench/hosts.py"
 	@echo "  make demo        bootstrap, then run '$(VENV)/bin/gpi-ros demo \$$(DEMO_ARGS)'"
 	@echo "  make bench       bootstrap, then run every bench/*.py (BENCH_ARGS='...')"
 	@echo "  make clean       remove $(BUILD)/ and $(VENV)/"
@@ -101,13 +102,24 @@ $(VENV)/.package: $(VENV)/.deps setup.py setup.cfg package.xml
 	for d in config launch; do [ ! -d $$d ] || ln -sfn $(CURDIR)/$$d $(VENV)/share/gpi_ros/$$d; done
 	touch $@
 
-test: bootstrap
+# nft (nftables) for the emulated-hosts tests (test/test_ros_network.py) and bench/hosts.py: installed
+# with apt-get when missing and root; otherwise those tests are skipped and say why.
+nftables:
+	@if command -v nft >/dev/null; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  echo "installing nftables (nft) for the emulated-hosts tests"; \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -q nftables >/dev/null \
+	  || { apt-get update -q >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -q nftables >/dev/null; } \
+	  || echo "warning: apt-get install nftables failed: the emulated-hosts tests will be skipped"; \
+	else echo "note: nft is not installed and this is not a root apt machine: the emulated-hosts tests will be skipped"; fi
+
+test: bootstrap nftables
 	@$(WITH_DOMAIN_ID) set -x; $(VPY) -m pytest -q test $(PYTEST_ARGS)
 
 demo: bootstrap
 	@$(WITH_DOMAIN_ID) set -x; $(VENV)/bin/gpi-ros demo $(DEMO_ARGS)
 
-bench: bootstrap
+bench: bootstrap nftables
 	@$(WITH_DOMAIN_ID) \
 	for f in bench/*.py; do \
 	  [ -e "$$f" ] || continue; \

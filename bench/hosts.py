@@ -58,9 +58,9 @@ def main() -> int:
     if unknown:
         parser.error(f"--only: unknown parts {sorted(unknown)}")
     reason = unavailable_reason(need_nft=True)
-    if reason:
-        print(f"bench/hosts.py: cannot emulate hosts here: {reason}", file=sys.stderr)
-        return 2
+    if reason:  # `make bench` runs every bench: say loudly that this one measured nothing
+        print(f"bench/hosts.py: SKIPPED, cannot emulate hosts on this machine: {reason}", file=sys.stderr)
+        return 0
     work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="gpi_ros_hosts_"))
     print(f"# Hosts bench ({time.strftime('%Y-%m-%d %H:%M:%S')}, load average "
           f"{' / '.join(f'{x:.1f}' for x in os.getloadavg())}, {os.cpu_count()} CPUs; work dir {work})\n")
@@ -81,9 +81,13 @@ def _part_loop(work: Path, args) -> None:
     print("|---|---|---|---|---|---|")
     labels = {"one_host": "one host (loopback, loopback profile)",
               "one_namespace": "one host (namespace, network profile)", "hosts": "two hosts (veth + bridge)"}
+    labels["static_peers"] = "two hosts, ROS_STATIC_PEERS (no multicast route)"
     for rate in rates:
-        for placement in ("one_host", "one_namespace", "hosts"):
-            f = netfaults.measure_loop(work / f"{placement}_{rate:g}", placement, rate, duration)
+        rows = ("one_host", "one_namespace", "hosts") + (("static_peers",) if rate == args.rate else ())
+        for placement in rows:
+            discovery = "static_peers" if placement == "static_peers" else "subnet"
+            f = netfaults.measure_loop(work / f"{placement}_{rate:g}", "hosts" if discovery == "static_peers"
+                                       else placement, rate, duration, discovery=discovery)
             print(f"| {rate:g} Hz | {labels[placement]} | {f.samples} | {f.missed} ({100 * f.missed_share:.1f} %) | "
                   f"{f.latency_ms[0]:.2f} / {f.latency_ms[1]:.2f} ms | {f.answer_ms[0]:.2f} / {f.answer_ms[1]:.1f} ms |",
                   flush=True)
@@ -96,15 +100,18 @@ def _part_partition(work: Path, args) -> None:
     for latch in (False, True):
         result = netfaults.measure_partitions(work / f"latch_{latch}", gaps=gaps if not latch else (1.0,),
                                               rate_hz=args.rate, failsafe_timeout=0.05, latch=latch)
-        mode = "failsafe.latch: true (`gpi-ros switch gpi` from the logger 3 s after the link returns)" if latch \
-            else "failsafe.latch: false"
+        mode = ("failsafe.latch: true (`gpi-ros switch gpi` from the logger 3 s after the link returns; 'drives "
+                "again' counts from the switch)") if latch else "failsafe.latch: false"
         print(f"{mode}:\n")
         print("| link down | fail-safe after (plant clock) | drives again after the link returns | "
               "learner events from the cut to 3 s after |")
         print("|---|---|---|---|")
         for g in result.gaps:
             events = "; ".join(f"t={t:.2f} {kind}: {reason}" for t, kind, reason in g.learner_events) or "none"
-            print(f"| {g.planned_s:g} s | {_ms(g.failsafe_after_s)} | {_s(g.drives_again_after_s)} | {events} |")
+            entered = "already on it at the cut (a machine stall)" if g.on_failsafe_at_cut else _ms(g.failsafe_after_s)
+            held = "" if g.held_until_switch is None else \
+                (" (on the fail-safe until the switch)" if g.held_until_switch else " (DROVE BEFORE THE SWITCH)")
+            print(f"| {g.planned_s:g} s | {entered} | {_s(g.drives_again_after_s)}{held} | {events} |")
         print(f"\nrecorder on the logger: {result.samples} states, {result.missing_states} missing; the learner "
               f"never received {len(result.unanswered)} seq range(s) {result.unanswered[:4]}; learner restarts "
               f"(change detections): {len(result.restarts)} {result.restarts[:3]}; fail-safe samples outside the "
@@ -113,9 +120,11 @@ def _part_partition(work: Path, args) -> None:
             done = netfaults.run_command([str(Path(sys.prefix) / "bin" / "gpi-ros"), "analyze", str(result.bag),
                                           "--out", str(work / "analysis")])
             lines = done.stdout.strip().split("\n\n")
-            print(f"`gpi-ros analyze {result.bag} --out {work / 'analysis'}` (exit {done.returncode}), its fail-safe "
-                  "and silence table:\n")
-            print("```\n" + (lines[-1] if len(lines) > 2 else done.stdout + done.stderr) + "\n```\n", flush=True)
+            table = lines[-1].splitlines() if len(lines) > 2 else (done.stdout + done.stderr).splitlines()
+            long = table[:2] + [row for row in table[2:] if _seconds_column(row) >= 0.5]
+            print(f"`gpi-ros analyze {result.bag} --out {work / 'analysis'}` (exit {done.returncode}): its fail-safe "
+                  f"and silence table, the {len(long) - 2} rows of 0.5 s or more (of {len(table) - 2}):\n")
+            print("```\n" + "\n".join(long) + "\n```\n", flush=True)
 
 
 def _part_loss(work: Path, args) -> None:
@@ -125,7 +134,7 @@ def _part_loss(work: Path, args) -> None:
           "failsafe.timeout 0.25 s)\n")
     print("| learner | loss | frames dropped (from / to ws) | gain error vs K* | updates / restarts | stable | "
           "fail-safe share | missed periods | latency p50 / p99 | every answer p50 / p99 | samples the learner "
-          "never got |")
+          "never got (after its first) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     runs = [(learner, level, None) for learner in ("gpi", "offpolicy") for level in levels]
     runs.append(("lqr", 10, "default"))
@@ -140,7 +149,8 @@ def _part_loss(work: Path, args) -> None:
         print(f"| {name} | {level} % | {r.dropped_packets.get('from_host', 0)} / {r.dropped_packets.get('to_host', 0)} | "
               f"{err} | {r.updates} / {r.restarts} | {'yes' if r.stable else 'NO'} | {100 * r.failsafe_share:.1f} % | "
               f"{r.missed} of {r.samples} | {r.latency_ms[0]:.2f} / {r.latency_ms[1]:.1f} ms | "
-              f"{r.answer_ms[0]:.1f} / {r.answer_ms[1]:.0f} ms | {r.unanswered} |", flush=True)
+              f"{r.answer_ms[0]:.1f} / {r.answer_ms[1]:.0f} ms | {r.unanswered} (first answered: seq "
+              f"{r.first_answered}) |", flush=True)
 
 
 def _default_heartbeat_profile(work: Path) -> Path:
@@ -164,7 +174,7 @@ def _part_crash(work: Path, args) -> None:
     print("| fail-safe after the kill | restart -> node built | restart -> drives again | resumed gain = saved gain |")
     print("|---|---|---|---|")
     print(f"| {_ms(r.failsafe_after_s)} | {_s(r.node_up_after_s)} | {_s(r.drives_again_after_s)} | "
-          f"{'yes' if same else 'NO'} ({[round(v, 4) for v in r.saved_gain]}) |", flush=True)
+          f"{'yes' if same else 'NO'} ({[round(float(v), 4) for v in r.saved_gain]}) |", flush=True)
 
 
 def _part_many(work: Path, args) -> None:
@@ -193,6 +203,14 @@ def _part_many(work: Path, args) -> None:
 
     print(f"\nlargest N with <= {100 * MANY_THRESHOLD:g} % missed (every smaller N passing too): one host "
           f"{largest(passed['one_host'])}, two hosts {largest(passed['hosts'])}")
+
+
+def _seconds_column(row: str) -> float:
+    """The duration column ("1.240 s") of a row of analyze's fail-safe and silence table."""
+    import re
+
+    match = re.search(r"\s(\d+\.\d+) s\s", row)
+    return float(match.group(1)) if match else 0.0
 
 
 def _ms(value: float | None) -> str:

@@ -55,9 +55,10 @@ STATE_TYPE = "gpi_ros_interfaces/msg/PlantState"
 STATUS_TYPE = "gpi_ros_interfaces/msg/GpiStatus"
 PARAMS_TYPE = "gpi_ros_interfaces/msg/PlantParams"
 COMMAND_TYPE = "gpi_ros_interfaces/msg/ForceCommand"
-#: A stream is silent when nothing arrived for this many median intervals, and at least SILENCE_MIN_S.
+#: A stream is silent when nothing arrived for this many median intervals, and at least SILENCE_MIN_S
+#: (the plant's default failsafe.timeout: shorter stalls of a busy machine are not reported).
 SILENCE_INTERVALS = 20
-SILENCE_MIN_S = 0.05
+SILENCE_MIN_S = 0.25
 #: Relative residual below which ``u_k = -K x_{k-1}`` counts as an exact fixed linear law.
 GAIN_FIT_TOLERANCE = 1e-6
 FLAG_FAILSAFE = 4                 # PlantState.FLAG_FAILSAFE
@@ -167,7 +168,8 @@ def failsafe_intervals(seq: np.ndarray, t: np.ndarray, published: np.ndarray, fl
     ``silent_before_s``: the plant's publication time of the first fail-safe sample minus that of
     the last earlier sample a controller drove with an on-time command (both on the plant's
     clock: the selected controller's silence that triggered it, ≈ ``failsafe.timeout`` plus a
-    period; None when no such sample precedes it).
+    period; an upper bound, since late commands, which are not applied, also reset the timeout;
+    None when no such sample precedes it).
     """
     failsafe = (flags & FLAG_FAILSAFE) != 0
     if not failsafe.any():

@@ -37,7 +37,8 @@ from gpi_ros.netns import Testbed
 from gpi_ros.process import ManagedProcess, ProcessGroup
 from gpi_ros.stack import Stack, build_stack
 
-FLAG_FAILSAFE = 4
+FLAG_FAILSAFE = 4   # PlantState.FLAG_FAILSAFE
+FLAG_SWITCHED = 16  # PlantState.FLAG_SWITCHED
 FAILSAFE = "failsafe"
 #: Learners of the runs: the recommended robust GPI (config/recommended.yaml) and the off-policy
 #: learner of config/paper.yaml (knows neither A nor B).
@@ -110,7 +111,8 @@ class HostRun:
     """
 
     def __init__(self, work: Path, stack: Stack, placement: str = "hosts", record: bool = True,
-                 composed: bool = False, domain_id: int = 41, profile: Path | None = None) -> None:
+                 composed: bool = False, domain_id: int = 41, profile: Path | None = None,
+                 discovery: str = "subnet") -> None:
         if placement not in ("hosts", "one_namespace", "one_host"):
             raise ValueError(f"placement: expected hosts, one_namespace or one_host, got {placement!r}")
         self.work = Path(work)
@@ -128,7 +130,7 @@ class HostRun:
             self.group = ProcessGroup(self.log_dir, domain_id=domain_id)
         else:
             roles = ("structure", "workstation", "logger") if placement == "hosts" else ("structure", "spare")
-            self.testbed = Testbed(roles, self.log_dir, domain_id=domain_id, profile=profile)
+            self.testbed = Testbed(roles, self.log_dir, domain_id=domain_id, profile=profile, discovery=discovery)
         self.processes: dict[str, ManagedProcess] = {}
         self.loss_counters: dict = {}
 
@@ -320,6 +322,18 @@ def read_command_seqs(bag: Path, ns: str, source: str) -> np.ndarray:
                               np.int64))
 
 
+def unanswered_seqs(states: States, answered: np.ndarray) -> np.ndarray:
+    """State seqs between the first one answered and the last published that got no recorded answer.
+
+    Samples before the first answer are not counted: under packet loss the reader may complete
+    its discovery of the plant's writer a few samples after the plant started (a volatile reader
+    starts with what the writer sends after that), which delays the start but leaves no gap.
+    """
+    if answered.size == 0:
+        return states.seq[:-1]
+    return np.setdiff1d(states.seq[(states.seq >= answered[0]) & (states.seq < states.seq[-1])], answered)
+
+
 def _ranges(values: np.ndarray) -> list[tuple[int, int]]:
     """Consecutive runs ``(first, last)`` of sorted integers."""
     if values.size == 0:
@@ -350,11 +364,12 @@ class LoopFigures:
 
 
 def measure_loop(work: Path, placement: str, rate_hz: float = 1000.0, duration: float = 10.0,
-                 controller: str = "gpi", domain_id: int = 41) -> LoopFigures:
+                 controller: str = "gpi", domain_id: int = 41, discovery: str = "subnet") -> LoopFigures:
     """Plant and ``controller`` (realtime, ``rate_hz``) for ``duration`` s under ``placement``
-    (:class:`HostRun`); figures from the plant's own statistics (nothing recorded)."""
+    (:class:`HostRun`; ``discovery`` of :class:`~gpi_ros.netns.Testbed`); figures from the
+    plant's own statistics (nothing recorded)."""
     stack = build_stack(network_scenario([controller], rate_hz, duration), clock_mode="realtime")
-    run = HostRun(work, stack, placement, record=False, domain_id=domain_id)
+    run = HostRun(work, stack, placement, record=False, domain_id=domain_id, discovery=discovery)
     record = run.run()
     s = record.stats[stack.plants[0]]
     lat, ans = s["latency_us"], s["answer_latency_us"]
@@ -371,9 +386,11 @@ class GapResult:
     planned_s: float
     down_wall: float
     up_wall: float
-    failsafe_after_s: float | None      #: link down -> first fail-safe sample (plant clock)
-    drives_again_after_s: float | None  #: link up -> first sample driven by the selected controller again
+    failsafe_after_s: float | None      #: link down -> first fail-safe sample (plant clock); 0 if already on it
+    on_failsafe_at_cut: bool            #: the plant was already on the fail-safe (a machine stall) at the cut
+    drives_again_after_s: float | None  #: link up (latch: the switch) -> first sample the controller drives again
     learner_events: list[tuple[float, str, str]]  #: (t, kind, reason) from the gap to 3 s after it
+    held_until_switch: bool | None = None  #: latch: no sample driven between the link's return and the switch
 
 
 @dataclass
@@ -427,16 +444,24 @@ def measure_partitions(work: Path, gaps: Sequence[float] = (0.1, 1.0, 10.0), rat
     t_of_wall = lambda w: float(np.interp(w, states.published, states.t))  # noqa: E731
     for gap, down, up in zip(gaps, downs, ups):
         after_down = np.flatnonzero(failsafe & (states.published >= down))
-        entered = float(states.published[after_down[0]] - down) if after_down.size else None
+        at_cut = int(np.searchsorted(states.published, down))
+        already = bool(at_cut > 0 and failsafe[at_cut - 1])
+        entered = 0.0 if already else float(states.published[after_down[0]] - down) if after_down.size else None
         back = np.flatnonzero(driven & (states.published >= up))
         again = float(states.published[back[0]] - up) if back.size else None
+        held = None
+        if latch:  # from the switch: the first sample with FLAG_SWITCHED after the link returned
+            switched = np.flatnonzero(((states.flags & FLAG_SWITCHED) != 0) & (states.published >= up))
+            held = bool(switched.size and not (back.size and back[0] < switched[0]))
+            again = float(states.published[back[0]] - states.published[switched[0]]) \
+                if switched.size and back.size and back[0] >= switched[0] else None
         end = states.published[back[0]] if back.size else math.inf
         inside |= (states.published >= down) & (states.published <= end)
         t0, t1 = t_of_wall(down), t_of_wall(up) + 3.0
-        results.append(GapResult(gap, down, up, entered, again,
-                                 [e for e in events if t0 <= e[0] <= t1]))
+        results.append(GapResult(gap, down, up, entered, already, again,
+                                 [e for e in events if t0 <= e[0] <= t1], held))
     answered = read_command_seqs(record.bag, ns, "gpi")
-    unanswered = np.setdiff1d(states.seq[:-1], answered)
+    unanswered = unanswered_seqs(states, answered)
     return PartitionResult(results, failsafe_timeout, latch, len(states.seq),
                            int(states.seq[-1] - states.seq[0] + 1 - len(states.seq)), _ranges(unanswered),
                            int(np.count_nonzero(failsafe & ~inside)),
@@ -470,7 +495,8 @@ class LossResult:
     answer_ms: tuple[float, float]
     dropped_packets: dict[str, int]
     missing_states: int
-    unanswered: int                     #: samples the learner never received (0: its data is complete)
+    unanswered: int                     #: samples after its first answer the learner never answered (0: complete)
+    first_answered: int                 #: first state seq the learner answered (> 0: discovery finished late)
 
 
 def measure_loss(work: Path, percent: float, learner: str = "gpi", rate_hz: float = 1000.0, duration: float = 15.0,
@@ -504,7 +530,7 @@ def measure_loss(work: Path, percent: float, learner: str = "gpi", rate_hz: floa
                       stable,
                       (1e-3 * lat["p50"], 1e-3 * lat["p99"]), (1e-3 * ans["p50"], 1e-3 * ans["p99"]), dropped,
                       int(states.seq[-1] - states.seq[0] + 1 - len(states.seq)),
-                      int(np.setdiff1d(states.seq[:-1], answered).size))
+                      int(unanswered_seqs(states, answered).size), int(answered[0]) if answered.size else -1)
 
 
 # ------------------------------------------------------------------------ workstation crash
@@ -523,7 +549,7 @@ class CrashResult:
 
 
 def measure_crash(work: Path, rate_hz: float = 1000.0, failsafe_timeout: float = 0.05, kill_at: float = 8.0,
-                  restart_after: float = 1.0, duration: float = 16.0, domain_id: int = 41) -> CrashResult:
+                  restart_after: float = 1.0, duration: float = 25.0, domain_id: int = 41) -> CrashResult:
     """Kill the GPI controller on the workstation once it has saved weights, restart it with
     ``resume:=true``; fail-safe time, time until it drives again, and the weights it resumed from."""
     stack = build_stack(network_scenario(["gpi"], rate_hz, duration), clock_mode="realtime")
@@ -540,13 +566,13 @@ def measure_crash(work: Path, rate_hz: float = 1000.0, failsafe_timeout: float =
         if not weights.exists():
             raise NetworkRunError(f"no weights saved by {kill_at:g} s: nothing to resume from")
         proc = r.processes[spec.label]
-        import json
-
-        saved["gain"] = list(np.ravel(json.loads(weights.read_text())["gain"]))
         proc.killed_on_purpose = True
         marks["kill"] = time.time()
         os.kill(proc.pid, signal.SIGKILL)
         proc.popen.wait(timeout=5.0)
+        import json
+
+        saved["gain"] = [float(v) for v in np.ravel(json.loads(weights.read_text())["gain"])]  # its last save
         return "kill"
 
     def restart(r: HostRun) -> str:
@@ -568,7 +594,7 @@ def measure_crash(work: Path, rate_hz: float = 1000.0, failsafe_timeout: float =
     return CrashResult(float(states.published[after[0]] - marks["kill"]) if after.size else None, failsafe_timeout,
                        marks["restart"] - marks["kill"], float(up.group(1)) - marks["restart"] if up else None,
                        float(states.published[back[0]] - marks["restart"]) if back.size else None,
-                       saved["gain"], list(later[0].gain) if later else None,
+                       saved["gain"], [float(v) for v in later[0].gain] if later else None,
                        int(later[0].iteration) if later else None)
 
 

@@ -105,8 +105,8 @@ class Testbed:
         ``ROS_DOMAIN_ID`` of every process.
     discovery
         ``"subnet"``: ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` and a multicast route on
-        ``eth0``; ``"static_peers"``: also ``ROS_STATIC_PEERS`` = the other hosts' addresses
-        (unicast discovery, as on networks without multicast).
+        ``eth0``; ``"static_peers"``: no multicast route (a network without multicast) and
+        ``ROS_STATIC_PEERS`` = the other hosts' addresses (unicast discovery).
     subnet
         IPv4 subnet of the emulated network (private; it exists only inside the namespaces).
     profile
@@ -168,8 +168,8 @@ class Testbed:
             _run(ns + ["link", "set", "lo", "up"])
             _run(ns + ["addr", "add", f"{host.address}/{self.prefixlen}", "dev", "eth0"])
             _run(ns + ["link", "set", "eth0", "up"])
-            # DDS discovery (SPDP) multicast 239.255.0.1 leaves through eth0; no default route
-            _run(ns + ["route", "add", "224.0.0.0/4", "dev", "eth0"])
+            if self.discovery == "subnet":  # SPDP multicast 239.255.0.1 leaves through eth0; no default route
+                _run(ns + ["route", "add", "224.0.0.0/4", "dev", "eth0"])
             routes = _run(ns + ["route", "show", "default"])
             if routes.strip():
                 raise NetnsError(f"{host.namespace} has a default route ({routes.strip()}): refusing to run")
