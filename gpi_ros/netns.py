@@ -33,16 +33,18 @@ from __future__ import annotations
 
 import atexit
 import ipaddress
+import json
 import os
 import re
 import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Sequence
 
 from gpi_ros.core.errors import GpiRosError
 from gpi_ros.process import ManagedProcess, ProcessGroup, network_fastdds_profile, node_command
@@ -142,7 +144,9 @@ class Testbed:
         self._cut: set[str] = set()
         atexit.register(self.close)
         self._previous_sigterm = signal.getsignal(signal.SIGTERM)
-        if self._previous_sigterm in (signal.SIG_DFL, None):  # a killed bench still tears down
+        self._sigterm_installed = self._previous_sigterm in (signal.SIG_DFL, None) and \
+            threading.current_thread() is threading.main_thread()
+        if self._sigterm_installed:  # a bench stopped with SIGTERM still tears down
             signal.signal(signal.SIGTERM, self._on_sigterm)
         try:
             self._build()
@@ -303,8 +307,6 @@ class Testbed:
     def interface_counters(self, role: str) -> dict[str, int]:
         """``eth0`` packet counters of ``role`` (rx/tx packets and drops, from ``ip -s``)."""
         out = _run(["ip", "-n", self.hosts[role].namespace, "-s", "-j", "link", "show", "eth0"])
-        import json
-
         stats = json.loads(out)[0]["stats64"]
         return {"rx_packets": stats["rx"]["packets"], "tx_packets": stats["tx"]["packets"],
                 "rx_dropped": stats["rx"]["dropped"], "tx_dropped": stats["tx"]["dropped"]}
@@ -324,14 +326,12 @@ class Testbed:
             if done.returncode != 0 and name in list_namespaces():
                 print(f"gpi_ros.netns: could not delete namespace {name}: {done.stderr.strip()}", file=sys.stderr)
         self._created.clear()
-        try:
-            atexit.unregister(self.close)
-        except Exception:
-            pass
+        atexit.unregister(self.close)
+        if self._sigterm_installed and signal.getsignal(signal.SIGTERM) == self._on_sigterm:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
     def _on_sigterm(self, signum, frame) -> None:
-        self.close()
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        self.close()  # restores the default handler
         os.kill(os.getpid(), signal.SIGTERM)
 
     def __enter__(self) -> "Testbed":
@@ -368,10 +368,9 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _run(command: Sequence[str], check: bool = True, stdin: str | None = None,
-         env: Mapping[str, str] | None = None) -> str:
-    done = subprocess.run(list(command), capture_output=True, text=True, input=stdin, timeout=30,
-                          env=dict(env) if env else None)
+def _run(command: Sequence[str], check: bool = True, stdin: str | None = None) -> str:
+    """Run an ip/nft command (30 s deadline); its stdout, or NetnsError naming it and its stderr."""
+    done = subprocess.run(list(command), capture_output=True, text=True, input=stdin, timeout=30)
     if check and done.returncode != 0:
         raise NetnsError(f"{' '.join(command)} failed ({done.returncode}): {(done.stderr or done.stdout).strip()}")
     return done.stdout

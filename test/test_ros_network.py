@@ -7,7 +7,6 @@ Short runs at 200 Hz (about 1 min in all); bench/hosts.py measures the full set 
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
