@@ -88,3 +88,17 @@ def test_ten_percent_loss_keeps_the_learner_exact(tmp_path):
     assert result.stable and result.restarts == 0
     assert result.gain_error is not None and result.gain_error <= 0.01  # K* within 1 %
     assert result.failsafe_share <= 0.1
+
+
+def test_node_on_an_emulated_host_uses_no_shared_memory(tmp_path):
+    # the network profile: UDPv4 only, so no reader owns a shared-memory port (no crashed-reader stall,
+    # docs/reliability.md) and nothing passes a cut link through /dev/shm, which the namespaces share
+    from test_fastdds_profile import own_shm_ports
+
+    with Hosts(("structure", "workstation"), tmp_path, domain_id=DOMAIN) as bed:
+        plant = bed.start_node("structure", "plant", "plant_sim", ["-r", "__ns:=/shm_probe"])
+        bed.group("structure").wait(lambda: "plant_sim: " in plant.log() or not plant.running(), 60.0,
+                                    what="the plant node built")
+        assert plant.running(), plant.log()[-2000:]
+        assert "fastdds_network.xml" in plant.log()  # it says which profile it uses
+        assert not own_shm_ports(plant.pid)
