@@ -1,6 +1,7 @@
 """The stack across emulated hosts: loop, partitions, packet loss, crash, many plants (docs/deployment.md).
 
 Usage: .venv/bin/python bench/hosts.py [--quick] [--only loop,partition,loss,crash,many] [--rate HZ]
+                                       [--failsafe-timeout S] [--work DIR]
 
 Needs root (network namespaces) and nft (nftables: `make nftables` installs it). Builds
 "hosts" in network namespaces joined by a bridge namespace (gpi_ros.netns: 10.41.0.0/24, no
@@ -11,7 +12,7 @@ beside the cross-host ones, so that a rerun on a quiet machine is self-explainin
 
 1. loop: plant + GPI controller, missed periods and state->command latency at the demo rate
    (1 kHz) and at --rate: one host / one namespace with the network profile / two hosts;
-2. partition: the workstation cut off for 0.1 s, 1 s, 10 s (fail-safe timeout 50 ms), then
+2. partition: the workstation cut off for 0.1 s, 1 s, 10 s (failsafe.timeout --failsafe-timeout, 50 ms), then
    with failsafe.latch; fail-safe time, time until the controller drives again, learner events,
    what the recorder on the logger kept; `gpi-ros analyze` of that bag;
 3. loss: 0/1/10/30 % of the workstation's frames dropped: GPI and off-policy gain error vs K*,
@@ -50,6 +51,9 @@ def main() -> int:
     parser.add_argument("--rate", type=float, default=200.0,
                         help="rate (Hz) of the partition, loss and crash runs (default 200; the loop part also "
                              "runs the 1 kHz demo rate)")
+    parser.add_argument("--failsafe-timeout", type=float, default=0.05,
+                        help="failsafe.timeout (s) of the partition and crash runs (default 0.05; a busy machine "
+                             "stalls processes for longer and puts the plant on the fail-safe by itself)")
     parser.add_argument("--quick", action="store_true", help="shorter runs, fewer levels (about 5 min)")
     parser.add_argument("--work", help="directory for logs and bags (default: a new temporary one)")
     args = parser.parse_args()
@@ -95,11 +99,12 @@ def _part_loop(work: Path, args) -> None:
 
 def _part_partition(work: Path, args) -> None:
     gaps = (0.1, 1.0, 10.0)
-    print(f"## 2. Partitions of the workstation ({args.rate:g} Hz, failsafe.timeout 50 ms; bound: timeout + 50 ms "
-          "to the fail-safe, 1 s to drive again)\n")
+    timeout = args.failsafe_timeout
+    print(f"## 2. Partitions of the workstation ({args.rate:g} Hz, failsafe.timeout {1e3 * timeout:g} ms; bound: "
+          f"timeout + 50 ms to the fail-safe, 1 s to drive again)\n")
     for latch in (False, True):
         result = netfaults.measure_partitions(work / f"latch_{latch}", gaps=gaps if not latch else (1.0,),
-                                              rate_hz=args.rate, failsafe_timeout=0.05, latch=latch)
+                                              rate_hz=args.rate, failsafe_timeout=timeout, latch=latch)
         mode = ("failsafe.latch: true (`gpi-ros switch gpi` from the logger 3 s after the link returns; 'drives "
                 "again' counts from the switch)") if latch else "failsafe.latch: false"
         print(f"{mode}:\n")
@@ -115,7 +120,8 @@ def _part_partition(work: Path, args) -> None:
         print(f"\nrecorder on the logger: {result.samples} states, {result.missing_states} missing; the learner "
               f"never received {len(result.unanswered)} seq range(s) {result.unanswered[:4]}; learner restarts "
               f"(change detections): {len(result.restarts)} {result.restarts[:3]}; fail-safe samples outside the "
-              f"partitions (machine stalls > 50 ms): {result.spurious_failsafe}; missed periods {result.missed}\n")
+              f"partitions (machine stalls > {1e3 * timeout:g} ms): {result.spurious_failsafe}; missed periods "
+              f"{result.missed}\n")
         if not latch:
             done = netfaults.run_command([str(Path(sys.prefix) / "bin" / "gpi-ros"), "analyze", str(result.bag),
                                           "--out", str(work / "analysis")])
@@ -168,8 +174,8 @@ def _default_heartbeat_profile(work: Path) -> Path:
 
 def _part_crash(work: Path, args) -> None:
     print(f"## 4. Workstation crash: gpi_controller SIGKILLed at 8 s, restarted 1 s later with resume:=true "
-          f"({args.rate:g} Hz, failsafe.timeout 50 ms)\n")
-    r = netfaults.measure_crash(work, rate_hz=args.rate)
+          f"({args.rate:g} Hz, failsafe.timeout {1e3 * args.failsafe_timeout:g} ms)\n")
+    r = netfaults.measure_crash(work, rate_hz=args.rate, failsafe_timeout=args.failsafe_timeout)
     same = r.resumed_gain is not None and max(abs(a - b) for a, b in zip(r.saved_gain, r.resumed_gain)) < 1e-12
     print("| fail-safe after the kill | restart -> node built | restart -> drives again | resumed gain = saved gain |")
     print("|---|---|---|---|")
