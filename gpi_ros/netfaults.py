@@ -22,7 +22,7 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -97,7 +97,6 @@ class RunRecord:
     stats: dict[str, dict]                          #: plant namespace -> stats_file contents
     exit_codes: dict[str, int]
     log_dir: Path
-    notes: list[str] = field(default_factory=list)
 
 
 class HostRun:
@@ -125,9 +124,9 @@ class HostRun:
         self.params = stack.write_params(self.work / "params.yaml")
         self.bag = self.work / "bag" if record else None
         self.testbed: Testbed | None = None
-        self.group: ProcessGroup | None = None
+        self.groups: dict[str, ProcessGroup] = {}  # one_host: "nodes" and "recorder" (stopped last)
         if placement == "one_host":
-            self.group = ProcessGroup(self.log_dir, domain_id=domain_id)
+            self.groups = {what: ProcessGroup(self.log_dir, domain_id=domain_id) for what in ("nodes", "recorder")}
         else:
             roles = ("structure", "workstation", "logger") if placement == "hosts" else ("structure", "spare")
             self.testbed = Testbed(roles, self.log_dir, domain_id=domain_id, profile=profile, discovery=discovery)
@@ -145,7 +144,7 @@ class HostRun:
         if self.testbed is not None:
             proc = self.testbed.start(self.role(what), name, command)
         else:
-            proc = self.group.start(name, command)
+            proc = self.groups["recorder" if what == "recorder" else "nodes"].start(name, command)
         self.processes[name] = proc
         return proc
 
@@ -166,7 +165,6 @@ class HostRun:
         for path in stats_files.values():
             path.unlink(missing_ok=True)
         applied: list[tuple[float, str]] = []
-        notes: list[str] = []
         codes: dict[str, int] = {}
         extra_subscribers = 1 if self.record else 0
         try:
@@ -199,7 +197,7 @@ class HostRun:
             stats[ns] = yaml.safe_load(path.read_text())
         if self.record and not (self.bag / "metadata.yaml").exists():
             raise NetworkRunError(f"the recorder did not finalize {self.bag}\n{self.logs()[-4000:]}")
-        return RunRecord(self.bag, start_wall, applied, stats, codes, self.log_dir, notes)
+        return RunRecord(self.bag, start_wall, applied, stats, codes, self.log_dir)
 
     def _start_nodes(self, stats_files: dict[str, Path], extra_subscribers: int, plant_params: Sequence[str],
                      controller_params: Sequence[str]) -> list[ManagedProcess]:
@@ -262,18 +260,15 @@ class HostRun:
                 codes.update(groups[role].stop(grace=5.0))
             self.testbed.close()
         else:
-            recorder = [p for p in self.group.processes if p.name == "recorder"]
-            others = [p for p in self.group.processes if p.name != "recorder"]
-            self.group.processes = others
-            codes.update(self.group.stop(grace=5.0))
-            self.group.processes = recorder
-            codes.update(self.group.stop(grace=5.0))
-            self.group.processes = others + recorder
+            for what in ("nodes", "recorder"):
+                codes.update(self.groups[what].stop(grace=5.0))
         return codes
 
     def logs(self) -> str:
         """Every process's log."""
-        return self.testbed.logs() if self.testbed is not None else self.group.logs()
+        if self.testbed is not None:
+            return self.testbed.logs()
+        return "\n".join(group.logs() for group in self.groups.values())
 
 
 # ------------------------------------------------------------------------------- bag readers
