@@ -4,7 +4,7 @@
 the offline runner and the ROS node step the very same model objects.
 """
 
-from .models import LinearPlant, MassSpringChain, NonlinearPlant, Plant
+from .models import DuffingChain, LinearPlant, MassSpringChain, NonlinearPlant, Plant
 from .zoh import ZohStep, discretize
 
-__all__ = ["LinearPlant", "MassSpringChain", "NonlinearPlant", "Plant", "ZohStep", "discretize"]
+__all__ = ["DuffingChain", "LinearPlant", "MassSpringChain", "NonlinearPlant", "Plant", "ZohStep", "discretize"]

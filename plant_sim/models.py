@@ -4,6 +4,7 @@
 * :class:`MassSpringChain` -- N masses in a line, springs between neighbours and to
   both walls; with N = 2 it is eq. (28) of the seed paper.
 * :class:`NonlinearPlant` -- ``x' = f(x) + g(x) u`` (eq. 18) stepped by RK4.
+* :class:`DuffingChain` -- a mass-spring chain with cubic springs, stepped by RK4.
 
 Models are immutable: a damage event returns a new model from
 :meth:`Plant.with_parameters`. Only the plant node (or the offline runner) owns
@@ -255,3 +256,111 @@ class NonlinearPlant:
             cost += (h / 6.0) * (c1 + 2 * c2 + 2 * c3 + c4)
         check_finite(x, "plant state")
         return x, cost
+
+
+class DuffingChain:
+    """A :class:`MassSpringChain` whose springs may also be cubic (Duffing): force ``k δ + c δ³``.
+
+    ``δ`` is a spring's elongation (``q1`` for the left wall spring, ``q_{i+1} - q_i`` between
+    masses, ``-q_N`` for the right wall spring), so
+
+    .. math::
+        \\dot x = A x + N\\,(c \\odot (E x)^{3}),
+
+    with ``(A, B)`` of the linear chain, ``E`` (springs x n) the elongations and
+    ``N = -M_v E_q' / m`` spreading each spring's cubic force on its two masses. The input map
+    is constant (``g(x) = B``), so a GPI learner knows it exactly. Stepped by classical RK4
+    (``substeps`` per period; at 1 kHz and |ω| ≤ 10 rad/s the local error is below 1e-12).
+
+    :meth:`linearization` returns ``(A, B)`` of the linearization at ``x = 0`` (the linear
+    chain): the model-based references (LQR, ``K*``, ``V*``) are those of the local problem,
+    whose CARE solution is the quadratic part of the nonlinear optimal value.
+
+    Parameters
+    ----------
+    masses, springs, actuated
+        As :class:`MassSpringChain`.
+    cubic
+        ``[c1, ..., c{N+1}]`` in N/m³, one per spring (0: linear), each >= 0.
+    substeps
+        RK4 sub-steps per :meth:`step`.
+    """
+
+    def __init__(self, masses, springs, cubic, actuated=None, substeps: int = 1) -> None:
+        self.linear = MassSpringChain(masses, springs, actuated)
+        N = self.linear.masses.shape[0]
+        cubic = as_vector(cubic, "plant.cubic")
+        if cubic.shape[0] != N + 1:
+            raise ConfigError("plant.cubic", f"expected {N + 1} cubic coefficients for {N} masses, got {cubic.shape[0]}")
+        for i, c in enumerate(cubic):
+            positive(c, f"plant.cubic[{i}] (c{i + 1})", allow_zero=True)
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise ConfigError("plant.substeps", f"expected an integer >= 1, got {substeps!r}")
+        self.cubic, self.substeps = cubic, int(substeps)
+        self.n, self.m = self.linear.n, self.linear.m
+        E = np.zeros((N + 1, self.n))       # elongation of spring s: (E x)_s
+        E[0, 0] = 1.0
+        for s in range(1, N):
+            E[s, 2 * s], E[s, 2 * (s - 1)] = 1.0, -1.0
+        E[N, 2 * (N - 1)] = -1.0
+        # the restoring force of spring s on the positions it stretches is -c δ³ ∂δ/∂q
+        Nmat = np.zeros((self.n, N + 1))
+        for i in range(N):
+            Nmat[2 * i + 1] = -E[:, 2 * i] / self.linear.masses[i]
+        active = self.cubic > 0
+        self._E, self._N, self._c = E[active], Nmat[:, active] * self.cubic[active], self.cubic[active]
+
+    @property
+    def masses(self) -> np.ndarray:
+        return self.linear.masses
+
+    @property
+    def actuated(self) -> tuple[int, ...]:
+        return self.linear.actuated
+
+    @property
+    def parameters(self) -> dict[str, float]:
+        names = self.linear.parameters
+        names.update({f"c{i + 1}": float(v) for i, v in enumerate(self.cubic)})
+        return names
+
+    def with_parameters(self, updates: Mapping[str, float]) -> "DuffingChain":
+        cubic = self.cubic.copy()
+        linear = {}
+        for name, value in updates.items():
+            match = re.fullmatch(r"c(\d+)", str(name))
+            if match and 1 <= int(match.group(1)) <= cubic.shape[0]:
+                cubic[int(match.group(1)) - 1] = finite(value, str(name))
+            else:
+                linear[name] = value
+        chain = self.linear.with_parameters(linear) if linear else self.linear
+        try:
+            return DuffingChain(chain.masses, chain.springs, cubic, chain.actuated, self.substeps)
+        except ConfigError as exc:
+            raise ConfigError(exc.field.replace("plant.", ""), exc.detail) from None
+
+    def linearization(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, B)`` at ``x = 0`` (the cubic terms have zero Jacobian there)."""
+        return self.linear.A, self.linear.B
+
+    def drift(self, x: np.ndarray) -> np.ndarray:
+        """``f(x) = A x + N (c ⊙ (E x)³)`` (the class docstring)."""
+        return self.linear.A @ x + self._N @ ((self._E @ x) ** 3)
+
+    def step(self, x: np.ndarray, u: np.ndarray, dt: float, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, float]:
+        """RK4 on ``[x; ∫x'Qx]`` with ``u`` held; ``∫u'Ru`` is exact (``u`` constant)."""
+        Bu = self.linear.B @ u
+        h = dt / self.substeps
+        state_cost = 0.0
+        for _ in range(self.substeps):
+            k1 = self.drift(x) + Bu
+            x2 = x + 0.5 * h * k1
+            k2 = self.drift(x2) + Bu
+            x3 = x + 0.5 * h * k2
+            k3 = self.drift(x3) + Bu
+            x4 = x + h * k3
+            k4 = self.drift(x4) + Bu
+            state_cost += (h / 6.0) * (x @ Q @ x + 2 * (x2 @ Q @ x2) + 2 * (x3 @ Q @ x3) + x4 @ Q @ x4)
+            x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        check_finite(x, "plant state")
+        return x, float(state_cost + dt * (u @ R @ u))

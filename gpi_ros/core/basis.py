@@ -1,4 +1,4 @@
-"""Value-function bases: the quadratic basis of eq. (21)/(33) and user bases.
+"""Value-function bases: the quadratic basis of eq. (21)/(33), even polynomials and user bases.
 
 The value function is approximated as ``V(x) = W' φ(x)`` (eq. 19) with gradient
 ``∇V(x) = ∇φ(x)' W`` (eq. 20). A basis maps a batch of states ``X`` of shape
@@ -77,6 +77,90 @@ class QuadraticBasis:
             raise ConfigError("P", f"expected shape ({self.n}, {self.n}), got {P.shape}")
         S = 0.5 * (P + P.T)
         return np.where(self._diagonal, 1.0, 2.0) * S[self.rows, self.cols]
+
+
+class PolynomialBasis:
+    """All monomials ``x^α`` of the total degrees in ``degrees`` (e.g. ``(2, 4)``).
+
+    For a plant with odd nonlinearities (a cubic spring) the value function is even and its
+    Taylor series around ``x = 0`` starts with ``x'P*x``, ``P*`` the CARE solution of the
+    linearization, then quartic terms. The degree-2 block comes first, in the order of
+    :class:`QuadraticBasis` (so its weights map to ``P`` the same way); each following degree
+    in lexicographic order of the exponents. ``L = Σ_d C(n + d - 1, d)`` (45 for ``n = 4``,
+    degrees 2 and 4). The Jacobian is exact: ``∂x^α/∂x_i = α_i x^(α - e_i)``.
+
+    Parameters
+    ----------
+    n
+        State dimension.
+    degrees
+        Increasing total degrees, the first one 2 (the quadratic part the gain is read from).
+    """
+
+    def __init__(self, n: int, degrees: tuple[int, ...] = (2, 4)) -> None:
+        self._quadratic = QuadraticBasis(n)
+        self.n = self._quadratic.n
+        degrees = tuple(degrees)
+        if not degrees or degrees[0] != 2 or any(
+                isinstance(d, bool) or not isinstance(d, (int, np.integer)) for d in degrees) or \
+                any(b <= a for a, b in zip(degrees, degrees[1:])):
+            raise ConfigError("basis.degrees", f"expected increasing integer degrees starting with 2, got {degrees!r}")
+        self.degrees = tuple(int(d) for d in degrees)
+        q = self._quadratic
+        blocks = [np.eye(self.n, dtype=int)[q.rows] + np.eye(self.n, dtype=int)[q.cols]]
+        for d in self.degrees[1:]:
+            blocks.append(np.array(sorted(_exponents(self.n, d), reverse=True), dtype=int))
+        self.exponents = np.concatenate(blocks)  # (L, n)
+        self.L = self.exponents.shape[0]
+        self.L2 = q.L
+        # exponents of each partial derivative (clipped at 0 where the factor α_i is 0 anyway)
+        self._d_exponents = np.maximum(self.exponents[None, :, :] - np.eye(self.n, dtype=int)[:, None, :], 0)
+
+    def features(self, X: np.ndarray) -> np.ndarray:
+        X = np.atleast_2d(np.asarray(X, float))
+        return np.prod(X[:, None, :] ** self.exponents[None, :, :], axis=2)
+
+    def gradient(self, X: np.ndarray) -> np.ndarray:
+        """``G[k, j, i] = α_ji x_k^(α_j - e_i)``."""
+        X = np.atleast_2d(np.asarray(X, float))
+        powers = np.prod(X[:, None, None, :] ** self._d_exponents[None], axis=3)  # (N, n, L)
+        return np.transpose(powers * self.exponents.T[None], (0, 2, 1))
+
+    def quadratic_matrix(self, W: np.ndarray) -> np.ndarray:
+        """``P`` of the degree-2 part ``x'Px`` of ``W'φ(x)`` (the value's Hessian / 2 at 0)."""
+        W = np.asarray(W, float)
+        if W.shape != (self.L,):
+            raise ConfigError("weights", f"expected {self.L} weights, got shape {W.shape}")
+        return self._quadratic.to_matrix(W[: self.L2])
+
+    def from_quadratic(self, W2: np.ndarray) -> np.ndarray:
+        """Weights whose value is the quadratic ``W2'φ_2(x)`` (higher degrees zero)."""
+        W = np.zeros(self.L)
+        W[: self.L2] = W2
+        return W
+
+
+def _exponents(n: int, degree: int) -> list[tuple[int, ...]]:
+    """Every exponent vector of ``n`` non-negative integers summing to ``degree``."""
+    if n == 1:
+        return [(degree,)]
+    return [(first, *rest) for first in range(degree, -1, -1) for rest in _exponents(n - 1, degree - first)]
+
+
+def make_basis(spec, n: int):
+    """A basis from its scenario entry: ``"quadratic"`` (default, eq. 21) or
+    ``{"type": "polynomial", "degrees": [2, 4]}`` (:class:`PolynomialBasis`)."""
+    if spec is None or spec == "quadratic" or spec == {"type": "quadratic"}:
+        return QuadraticBasis(n)
+    if isinstance(spec, dict) and spec.get("type") == "polynomial":
+        unknown = sorted(set(spec) - {"type", "degrees"})
+        if unknown:
+            raise ConfigError(f"basis.{unknown[0]}", "unknown field; allowed: degrees, type")
+        degrees = spec.get("degrees", [2, 4])
+        if not isinstance(degrees, (list, tuple)):
+            raise ConfigError("basis.degrees", f"expected a list of degrees, got {degrees!r}")
+        return PolynomialBasis(n, tuple(degrees))
+    raise ConfigError("basis", f"expected 'quadratic' or {{type: polynomial, degrees: [2, 4]}}, got {spec!r}")
 
 
 class CallableBasis:

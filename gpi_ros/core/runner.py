@@ -5,7 +5,8 @@ Timing convention (the same as the ROS plant node): sample ``k`` is the state
 over ``[t_{k-1}, t_k)``. The controller observes sample ``k``, then computes
 ``u_k = act(t_k, x_k)``, which the plant holds over the next period (exact ZOH).
 An event at time ``t_e`` applies at the first sample with ``t_k >= t_e``, before
-the controller sees it. With a sensor model (``scenario.sensor``) the controller
+the controller sees it; during a ramp event (a drift over ``[t_e, t_e + ramp]``) every
+period runs the plant with the parameters at its start sample. With a sensor model (``scenario.sensor``) the controller
 observes ``y_k`` (noisy) instead of ``x_k``, and a dropped sample is not observed:
 the plant holds the previous command over that period, as the plant node does.
 
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -52,6 +53,12 @@ class Trajectory:
         Gain at ``t = 0`` (None for a nonlinear policy).
     final_gain, final_P
         Gain and value matrix at the end (``final_P`` None for a fixed gain).
+    probing
+        ``probing[k]``: the learner's probing signal was on over ``[t_{k-1}, t_k)`` (``(N + 1,)``).
+
+    For a learner with a nonlinear value basis (:class:`~gpi_ros.core.basis.PolynomialBasis`)
+    the gains (events, initial, final) are those of the policy's linearization at ``x = 0``,
+    ``K = R⁻¹B'P₂`` with ``P₂`` the value's quadratic part (see :func:`local_gain`).
     """
 
     name: str
@@ -63,6 +70,7 @@ class Trajectory:
     initial_gain: np.ndarray | None = None
     final_gain: np.ndarray | None = None
     final_P: np.ndarray | None = None
+    probing: np.ndarray | None = None
 
     @property
     def cumulative_cost(self) -> np.ndarray:
@@ -102,14 +110,24 @@ def simulate(scenario: Scenario, controller: Controller, name: str = "controller
     initial_gain = None if controller.policy_gain is None else controller.policy_gain.copy()
     sensor = scenario.sensor
     u_held = np.zeros(m)
+    probing = np.zeros(N + 1, dtype=bool)
+    ramp = None  # (event, parameters at its start, plant at its start) while a drift runs
     k = 0
     while True:
         while pending and pending[0][0] == k:  # plant events at this sample
             _, ev = pending.pop(0)
-            plant = plant.with_parameters(ev.set)
+            if ev.ramp > 0:
+                ramp = (ev, {name: plant.parameters[name] for name in ev.set}, plant)
+            else:
+                plant = plant.with_parameters(ev.set)
             if ev.reset_state:
                 x = (scenario.x0 if ev.x0 is None else ev.x0).copy()
                 events += controller.notify_state_reset(t[k])
+        if ramp is not None:  # drift: this period's parameters
+            ev, start, base = ramp
+            plant = base.with_parameters(ev.parameters_at(start, t[k]))
+            if t[k] >= ev.t + ev.ramp - TIME_TOLERANCE:
+                ramp = None
         X[k] = x
         if sensor.active:  # the controller sees measurements; a dropped sample gets no new command
             y = sensor.measure(x, k)
@@ -120,6 +138,7 @@ def simulate(scenario: Scenario, controller: Controller, name: str = "controller
                 break
             x, cost[k + 1] = plant.step(x, u_held, dt, scenario.Q, scenario.R)
             U[k + 1] = u_held
+            probing[k + 1] = bool(getattr(controller, "probing_active", False))
             k += 1
             continue
         events += controller.observe(t[k], x, U[k])
@@ -131,6 +150,7 @@ def simulate(scenario: Scenario, controller: Controller, name: str = "controller
             u = np.asarray(controller.act(t[k], x), float)
             x, cost[k + 1] = plant.step(x, u, dt, scenario.Q, scenario.R)
             U[k + 1] = u
+            probing[k + 1] = bool(getattr(controller, "probing_active", False))
             k += 1
             continue
         # fixed gain until the next decision or event: one vectorized block
@@ -139,7 +159,7 @@ def simulate(scenario: Scenario, controller: Controller, name: str = "controller
             k_decision = max(k + 1, math.ceil((decision - TIME_TOLERANCE) / dt - 1e-9))
         else:
             k_decision = N if decision > 0 else k + 1
-        k_end = min(k_decision, pending[0][0] if pending else N, N)
+        k_end = min(k_decision, pending[0][0] if pending else N, N, k + 1 if ramp is not None else N)
         k_end = max(k_end, k + 1)
         Xb, Ub, cb = zoh.rollout(x, K, k_end - k)
         X[k + 1 : k_end + 1] = Xb[1:]
@@ -151,9 +171,28 @@ def simulate(scenario: Scenario, controller: Controller, name: str = "controller
         k = k_end
     final_gain = controller.policy_gain
     final_P = getattr(controller, "value_matrix", None)
+    if final_gain is None and local_gain(controller, getattr(controller, "weights", None)) is not None:
+        initial_gain = local_gain(controller, getattr(controller, "W0", None))
+        final_gain = local_gain(controller, controller.weights)
+        final_P = controller.basis.quadratic_matrix(controller.weights)
+        events = [replace(e, gain=local_gain(controller, e.weights)) for e in events]
     return Trajectory(name=name, t=t, x=X, u=U, step_cost=cost, events=events, initial_gain=initial_gain,
                       final_gain=None if final_gain is None else final_gain.copy(),
-                      final_P=None if final_P is None else np.array(final_P))
+                      final_P=None if final_P is None else np.array(final_P), probing=probing)
+
+
+def local_gain(controller: Controller, weights: np.ndarray | None) -> np.ndarray | None:
+    """Gain of the linearization at ``x = 0`` of a GPI policy with a polynomial value basis.
+
+    With ``V = W'φ = x'P₂x + O(|x|⁴)`` and a constant input map ``B``, the greedy policy
+    ``u = -½R⁻¹B'∇V`` (eq. 14) is ``-R⁻¹B'P₂ x + O(|x|³)``. None when the controller has no
+    such basis, no constant ``B`` or no weights.
+    """
+    basis = getattr(controller, "basis", None)
+    B = getattr(controller, "B", None)
+    if weights is None or B is None or not hasattr(basis, "quadratic_matrix"):
+        return None
+    return np.linalg.solve(controller.R, B.T @ basis.quadratic_matrix(weights))
 
 
 def run_scenario(scenario: Scenario, names: list[str] | None = None, chunked: bool = True,

@@ -6,7 +6,7 @@ A scenario is a YAML mapping (``config/paper.yaml`` is the seed paper's section 
     duration: 60.0            # s
     rate_hz: 1000.0           # control rate; the plant is stepped by an exact ZOH
     plant:
-      type: mass_spring       # or: linear (with A, B)
+      type: mass_spring       # or: linear (with A, B), duffing_chain (mass_spring + cubic)
       masses: [1.0, 1.0]      # kg
       springs: [1.0, 1.0, 30.0]   # N/m: wall-m1, m1-m2, m2-wall
       actuated: [2]           # 1-based masses the force acts on
@@ -14,6 +14,7 @@ A scenario is a YAML mapping (``config/paper.yaml`` is the seed paper's section 
     x0: [0.1, 0.0, 0.0, 0.0]
     events:
       - {t: 30.0, set: {k3: 0.3}, reset_state: true}
+      # - {t: 30.0, set: {k2: 0.5}, ramp: 10.0}   # drift linearly to k2 = 0.5 over 10 s
     sensor: {noise_std: 0.0, drop_rate: 0.0, seed: 0}   # optional measurement model
     controllers:
       gpi: {type: gpi, T: 6.6, n: 30, delta1: 1.0e-10, delta2: 1.0, W0: [0,0,0,0,0,0,0,0,0,4]}
@@ -32,9 +33,9 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from plant_sim.models import LinearPlant, MassSpringChain, Plant
+from plant_sim.models import DuffingChain, LinearPlant, MassSpringChain, Plant
 
-from .basis import QuadraticBasis
+from .basis import PolynomialBasis, QuadraticBasis, make_basis
 from .controllers import Controller, LinearFeedback
 from .errors import ConfigError
 from .gpi import GpiConfig, GpiLearner, weights_from_gain
@@ -52,12 +53,23 @@ _PROBING_FIELDS = {f for f in ProbingConfig.__dataclass_fields__}
 
 @dataclass(frozen=True)
 class PlantEvent:
-    """At time ``t`` set plant parameters and optionally reset the state."""
+    """At time ``t`` set plant parameters and optionally reset the state.
+
+    With ``ramp > 0`` the parameters drift linearly from their values at ``t`` to ``set``
+    over ``[t, t + ramp]`` instead of jumping: each control period ``[t_k, t_{k+1})`` runs the
+    plant with the values at ``t_k``, ``p(t_k) = p(t) + (set - p(t)) min(1, (t_k - t) / ramp)``.
+    """
 
     t: float
     set: dict[str, float]
     reset_state: bool = False
     x0: np.ndarray | None = None
+    ramp: float = 0.0
+
+    def parameters_at(self, start: Mapping[str, float], t: float) -> dict[str, float]:
+        """The ramped parameters at time ``t`` from their values ``start`` at the event."""
+        frac = 1.0 if self.ramp <= 0 else min(1.0, max(0.0, (t - self.t) / self.ramp))
+        return {k: start[k] + (v - start[k]) * frac for k, v in self.set.items()}
 
 
 @dataclass(frozen=True)
@@ -97,10 +109,24 @@ class Scenario:
         return int(round(self.duration * self.rate_hz))
 
     def phase_plants(self) -> list[tuple[float, Plant]]:
-        """``[(start_time, plant)]`` for each phase between events."""
-        phases = [(0.0, self.plant)]
+        """``[(start_time, plant)]`` for each phase between events.
+
+        A ramp event makes two phases: the drift ``[t, t + ramp)`` (reported with the plant
+        it drifts to) and the constant plant after it, from ``t + ramp``.
+        """
+        return [(start, plant) for start, plant, _ in self.phase_kinds()]
+
+    def phase_kinds(self) -> list[tuple[float, Plant, str]]:
+        """``[(start_time, plant, kind)]``; ``kind`` is how the phase begins: ``"initial"``,
+        ``"step"`` (parameters jump), ``"ramp"`` (they start drifting) or ``"after_ramp"``
+        (the drift has ended: no change at its start)."""
+        phases = [(0.0, self.plant, "initial")]
         for event in self.events:
-            phases.append((event.t, phases[-1][1].with_parameters(event.set)))
+            plant = phases[-1][1].with_parameters(event.set)
+            if event.ramp > 0:
+                phases += [(event.t, plant, "ramp"), (event.t + event.ramp, plant, "after_ramp")]
+            else:
+                phases.append((event.t, plant, "step"))
         return phases
 
     def controller(self, name: str) -> ControllerSpec:
@@ -157,8 +183,12 @@ def parse_scenario(data: Any) -> Scenario:
     return scenario
 
 
+PLANT_TYPES = ("mass_spring", "linear", "duffing_chain")
+
+
 def build_plant(config: Mapping[str, Any]) -> Plant:
-    """Plant model from its scenario mapping (``type: mass_spring`` or ``type: linear``)."""
+    """Plant model from its scenario mapping (``type``: ``mass_spring``, ``linear`` or
+    ``duffing_chain``: a mass-spring chain with cubic spring coefficients ``cubic``)."""
     kind = config.get("type")
     if kind == "mass_spring":
         _keys(config, "plant", required={"type", "masses", "springs"}, optional={"actuated"})
@@ -166,7 +196,11 @@ def build_plant(config: Mapping[str, Any]) -> Plant:
     if kind == "linear":
         _keys(config, "plant", required={"type", "A", "B"}, optional=set())
         return LinearPlant(config["A"], config["B"])
-    raise ConfigError("plant.type", f"expected 'mass_spring' or 'linear', got {kind!r}")
+    if kind == "duffing_chain":
+        _keys(config, "plant", required={"type", "masses", "springs", "cubic"}, optional={"actuated", "substeps"})
+        return DuffingChain(config["masses"], config["springs"], config["cubic"], config.get("actuated"),
+                            config.get("substeps", 1))
+    raise ConfigError("plant.type", f"expected one of {', '.join(PLANT_TYPES)}, got {kind!r}")
 
 
 def weight_matrix(value: Any, name: str, size: int) -> np.ndarray:
@@ -212,14 +246,19 @@ def make_gpi_learner(options: Mapping[str, Any], B: np.ndarray, Q: np.ndarray, R
     """A GPI learner from option values (scenario entry or node parameters).
 
     ``options`` holds :class:`GpiConfig` fields plus ``W0`` (weights) or
-    ``initial_gain`` (``K0``, shape ``(m, n)``); other keys are ignored.
+    ``initial_gain`` (``K0``, shape ``(m, n)``) and ``basis`` (:func:`~gpi_ros.core.basis.make_basis`:
+    ``quadratic`` by default, or ``{type: polynomial, degrees: [2, 4]}`` for a nonlinear plant,
+    whose ``initial_gain`` sets the quadratic part); other keys are ignored.
     """
-    basis = QuadraticBasis(B.shape[0])
+    basis = make_basis(options.get("basis"), B.shape[0])
     config = GpiConfig(**{k: v for k, v in options.items() if k in _GPI_FIELDS})
     if options.get("W0") is not None and len(options["W0"]):
         W0 = as_vector(options["W0"], "W0", basis.L)
     elif options.get("initial_gain") is not None:
-        W0 = weights_from_gain(basis, B, R, options["initial_gain"])
+        if isinstance(basis, PolynomialBasis):
+            W0 = basis.from_quadratic(weights_from_gain(QuadraticBasis(basis.n), B, R, options["initial_gain"]))
+        else:
+            W0 = weights_from_gain(basis, B, R, options["initial_gain"])
     else:
         raise ConfigError("W0", "give W0 (weights) or initial_gain (K0)")
     return GpiLearner(basis, B, Q, R, W0, config)
@@ -267,11 +306,22 @@ def _events(items: Any, plant: Plant, duration: float) -> tuple[PlantEvent, ...]
     for i, item in enumerate(items):
         where = f"events[{i}]"
         _mapping(item, where)
-        _keys(item, where, required={"t"}, optional={"set", "reset_state", "x0"})
+        _keys(item, where, required={"t"}, optional={"set", "reset_state", "x0", "ramp"})
         t = positive(item["t"], f"{where}.t")
         if t <= last_t and i > 0 or t >= duration:
-            raise ConfigError(f"{where}.t", f"expected increasing times inside (0, duration = {duration:g}), got {t:g}")
+            raise ConfigError(f"{where}.t", f"expected increasing times inside (0, duration = {duration:g}) "
+                              f"after the previous event (and its ramp), got {t:g}")
         updates = dict(_mapping(item.get("set") or {}, f"{where}.set"))
+        ramp = positive(item.get("ramp", 0.0), f"{where}.ramp", allow_zero=True)
+        if ramp > 0:
+            missing = sorted(set(updates) - set(current.parameters))
+            if missing or not updates:
+                raise ConfigError(f"{where}.ramp", "a ramp needs named plant parameters to drift "
+                                  f"({', '.join(current.parameters) or 'this plant has none'}), got "
+                                  f"{', '.join(missing) or 'no set'}")
+            if t + ramp >= duration:
+                raise ConfigError(f"{where}.ramp", f"the drift must end before duration = {duration:g}, "
+                                  f"ends at {t + ramp:g}")
         try:
             current = current.with_parameters(updates)
         except ConfigError as exc:
@@ -280,8 +330,9 @@ def _events(items: Any, plant: Plant, duration: float) -> tuple[PlantEvent, ...]
         if not isinstance(reset, bool):
             raise ConfigError(f"{where}.reset_state", f"expected true or false, got {reset!r}")
         x0 = as_vector(item["x0"], f"{where}.x0", plant.n) if "x0" in item else None
-        events.append(PlantEvent(t=t, set={k: float(v) for k, v in updates.items()}, reset_state=reset, x0=x0))
-        last_t = t
+        events.append(PlantEvent(t=t, set={k: float(v) for k, v in updates.items()}, reset_state=reset, x0=x0,
+                                 ramp=ramp))
+        last_t = t + ramp
     return tuple(events)
 
 
@@ -299,11 +350,11 @@ def _controllers(items: Any, n: int, m: int) -> tuple[ControllerSpec, ...]:
         elif kind == "lqr":
             _keys(opts, where, required={"type"}, optional={"Q", "R"})
         elif kind == "gpi":
-            _keys(opts, where, required={"type"}, optional=_GPI_FIELDS | {"W0", "initial_gain", "B"})
+            _keys(opts, where, required={"type"}, optional=_GPI_FIELDS | {"W0", "initial_gain", "B", "basis"})
             if ("W0" in opts) == ("initial_gain" in opts):
                 raise ConfigError(f"{where}.W0", "give exactly one of W0 (weights) or initial_gain (K0)")
             try:  # validate now so a bad file fails before any simulation
-                GpiConfig(**{k: v for k, v in opts.items() if k in _GPI_FIELDS}).validated(n * (n + 1) // 2)
+                GpiConfig(**{k: v for k, v in opts.items() if k in _GPI_FIELDS}).validated(make_basis(opts.get("basis"), n).L)
             except ConfigError as exc:
                 raise exc.under(where) from None
         elif kind == "offpolicy":
