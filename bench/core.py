@@ -19,6 +19,16 @@ Every measurement uses the scenarios of ``config/paper.yaml`` and
    node's control path, replaying the recorded 60 s closed loop; and
    :meth:`plant_sim.simulator.PlantSimulator.step` (the plant node's period).
 
+4. ``scale``: the same window-end decision against the problem size, on mass-spring chains of
+   N = 2 ... 8 masses (n = 4 ... 16 states, L = 10 ... 136 quadratic features), force on the
+   last mass, probing on all the time (0.1 N sines) so that every window carries data, rows
+   of ``h = 20 ms``: ``gpi`` with ``n = 2L`` sub-intervals (1 sweep, the default),
+   ``offpolicy`` with ``n = 2(L + mn)`` (its default 30 policy iterations at most),
+   ``adaptive_lqr`` (both models) with its defaults (its decision does not grow with the rows:
+   RLS statistics). The first window-end decision of each run is timed (``--scale-calls``
+   fresh copies); its kind (update / refused) and the per-sample ``observe() + act()`` median
+   over the run are listed too. Target: one update at n = 12 (L = 78) within 2 ms.
+
 Nothing here is a test: the script only prints numbers and PASS/FAIL against the
 targets; its exit code is 0 whatever the numbers are.
 """
@@ -47,7 +57,7 @@ import scipy
 from machine import cpu_model  # noqa: E402  (bench/machine.py)
 from gpi_ros.core.controllers import Controller
 from gpi_ros.core.runner import Trajectory, simulate
-from gpi_ros.core.scenario import Scenario, build_controller, load_scenario
+from gpi_ros.core.scenario import Scenario, build_controller, load_scenario, parse_scenario
 from plant_sim.simulator import PlantSimulator
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -56,6 +66,13 @@ RECOMMENDED = ROOT / "config" / "recommended.yaml"
 
 RUNNER_TARGET_S = 0.2
 UPDATE_TARGET_S = 50e-6
+#: one update of a learner at n = 12 (L = 78) within 2 ms: real time at 1 kHz with a decision per window
+SCALE_TARGET_S = 2e-3
+SCALE_TARGET_N = 12
+#: masses of the scale chains: n = 2N = 4 ... 16 states
+SCALE_MASSES = (2, 3, 4, 5, 6, 7, 8)
+#: sub-interval length (s) of the scale runs
+SCALE_H = 0.02
 #: decision calls timed per ``--repeat`` (each on a fresh copy of the captured learner)
 UPDATE_CALLS_PER_REPEAT = 100
 #: (config, controller) pairs of the runner rows; the off-policy learner has no target
@@ -112,6 +129,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=7, help="timed runs per runner row (default 7); "
                         f"the update rows time {UPDATE_CALLS_PER_REPEAT} x repeat calls")
     parser.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write the results as JSON")
+    parser.add_argument("--scale-calls", type=int, default=30, metavar="N",
+                        help="timed decisions per learner and size in the scale rows (default 30)")
+    parser.add_argument("--only-scale", action="store_true", help="run the scale rows only")
     parser.add_argument("--profile", action="store_true",
                         help="print a cProfile of every row that misses its target (and of the n/a rows)")
     args = parser.parse_args(argv)
@@ -120,17 +140,19 @@ def main(argv: list[str] | None = None) -> int:
     facts = machine_facts()
     scenarios = {path: load_scenario(path) for path in (PAPER, RECOMMENDED)}
     rows: list[Row] = []
-    for path, name in RUNNER_CASES:
-        rows.append(bench_runner(scenarios[path], path, name, args.repeat))
-    rows += bench_updates(scenarios, args.repeat)
-    rows += bench_per_sample(scenarios)
+    if not args.only_scale:
+        for path, name in RUNNER_CASES:
+            rows.append(bench_runner(scenarios[path], path, name, args.repeat))
+        rows += bench_updates(scenarios, args.repeat)
+        rows += bench_per_sample(scenarios)
+    rows += bench_scale(args.scale_calls)
     facts["loadavg_end"] = _loadavg()
     print(format_facts(facts))
     print()
     print(format_table(rows))
     if args.profile:
         for row in rows:
-            if row.result not in ("FAIL", "n/a"):
+            if row.result not in ("FAIL", "n/a") or row.group == "scale":
                 continue
             scenario = scenarios[_path_of(row.config)]
             print()
@@ -200,6 +222,51 @@ def bench_per_sample(scenarios: dict[Path, Scenario]) -> list[Row]:
     return rows
 
 
+def scale_scenario(masses: int) -> Scenario:
+    """The scale benchmark's chain of ``masses`` masses with its four learner entries (4.)."""
+    n, m = 2 * masses, 1
+    L = n * (n + 1) // 2
+    K0 = [[0.0] * (n - 1) + [1.0]]
+    probing = {"kind": "sines", "amplitude": 0.1, "duration": 0.0, "components": 8, "f_min": 0.1, "f_max": 3.0,
+               "seed": 1}
+    n_gpi, n_off = 2 * L, 2 * (L + m * n)
+    return parse_scenario({
+        "name": f"chain{masses}", "duration": SCALE_H * n_off + 1.0, "rate_hz": 1000.0,
+        "plant": {"type": "mass_spring", "masses": [1.0] * masses, "springs": [1.0] * (masses + 1)},
+        "x0": [0.1] + [0.0] * (n - 1),
+        "controllers": {
+            "gpi": {"type": "gpi", "T": SCALE_H * n_gpi, "n": n_gpi, "probing": probing, "initial_gain": K0},
+            "offpolicy": {"type": "offpolicy", "T": SCALE_H * n_off, "n": n_off, "probing": probing,
+                          "initial_gain": K0},
+            "adaptive_lqr": {"type": "adaptive_lqr", "probing": probing, "initial_gain": K0},
+            "adaptive_lqr_b": {"type": "adaptive_lqr", "model": "A", "probing": probing, "initial_gain": K0},
+        }})
+
+
+def bench_scale(calls: int) -> list[Row]:
+    """Window-end decision and per-sample cost against n = 4 ... 16 for every learner (4.)."""
+    rows = []
+    for masses in SCALE_MASSES:
+        scenario = scale_scenario(masses)
+        n = scenario.plant.n
+        L = n * (n + 1) // 2
+        for name in scenario.names():
+            capture = capture_first_decision(scenario, name, kinds=("update", "rejected"))
+            times, sweeps = time_decide(capture, calls)
+            per_sample = replay_control_path(scenario, name, seconds=1.0)
+            label = f"{capture.kind}" + (f", {sweeps} sweeps/iterations" if sweeps > 1 else "")
+            target = SCALE_TARGET_S if n == SCALE_TARGET_N else None
+            row = Row(group="scale", what=f"window-end decision ({label}); per sample "
+                      f"{_duration(statistics.median(per_sample), 'scale')}",
+                      config=f"chain{masses}: n = {n}, L = {L}", controller=name,
+                      median=statistics.median(times), min=min(times), mean=statistics.fmean(times),
+                      p99=float(np.percentile(times, 99)), max=max(times), n=len(times), target=target)
+            rows.append(row)
+            print(f"scale: {row.config} {name}: {_duration(row.median, 'scale')} ({label})", file=sys.stderr,
+                  flush=True)
+    return rows
+
+
 @dataclass(frozen=True)
 class Capture:
     """A learner captured at the first window-end decision of a run.
@@ -225,8 +292,9 @@ class Capture:
     sweeps: int
 
 
-def capture_first_decision(scenario: Scenario, name: str) -> Capture:
-    """Replay the run of ``name`` up to its first update and capture the learner at that decision.
+def capture_first_decision(scenario: Scenario, name: str, kinds: tuple[str, ...] = ("update",)) -> Capture:
+    """Replay the run of ``name`` up to its first update (or first event of ``kinds`` that is a
+    window-end decision) and capture the learner at that decision.
 
     The closed loop is simulated once; a fresh learner fed the same samples reproduces
     the learner's state (the runner's batches and single samples give the same
@@ -235,7 +303,7 @@ def capture_first_decision(scenario: Scenario, name: str) -> Capture:
     """
     spec = scenario.controller(name)
     traj = simulate(scenario, build_controller(spec, scenario), name=name)
-    first = next(e for e in traj.events if e.kind == "update")
+    first = next(e for e in traj.events if e.kind in kinds and (e.kind == "update" or e.reason.startswith("window")))
     k = int(round(first.t * scenario.rate_hz))
     learner = build_controller(spec, scenario)
     _feed(learner, scenario, traj, 0, k)
@@ -285,7 +353,7 @@ def time_closing_observe(capture: Capture, calls: int) -> list[float]:
     return times
 
 
-def replay_control_path(scenario: Scenario, name: str) -> list[float]:
+def replay_control_path(scenario: Scenario, name: str, seconds: float | None = None) -> list[float]:
     """Per-sample time of ``[notify_state_reset +] observe + act`` over the recorded closed loop.
 
     This is what the controller node does per state message. The replayed commands
@@ -298,7 +366,7 @@ def replay_control_path(scenario: Scenario, name: str) -> list[float]:
     times = []
     worst = 0.0
     clock = time.perf_counter
-    for k in range(traj.t.shape[0]):
+    for k in range(traj.t.shape[0] if seconds is None else min(traj.t.shape[0], int(seconds * scenario.rate_hz))):
         t, x, u = float(traj.t[k]), traj.x[k], traj.u[k]
         start = clock()
         if k in reset_steps:

@@ -154,6 +154,13 @@ def build_stack(scenario: Scenario, layout: str = "side_by_side", clock_mode: st
         raise ConfigError("layout", f"expected one of {', '.join(LAYOUTS)}, got {layout!r}")
     if clock_mode not in CLOCK_MODES:
         raise ConfigError("clock_mode", f"expected one of {', '.join(CLOCK_MODES)}, got {clock_mode!r}")
+    if scenario.plant_config.get("type") not in ("mass_spring", "linear"):
+        raise ConfigError("plant.type", f"the plant node simulates mass_spring and linear plants; "
+                          f"{scenario.plant_config.get('type')!r} runs offline only (gpi-ros sim)")
+    for i, event in enumerate(scenario.events):
+        if event.ramp > 0:
+            raise ConfigError(f"events[{i}].ramp", "the plant node applies step damages only; a drift runs "
+                              "offline only (gpi-ros sim)")
     names = controllers or scenario.names()
     specs = [scenario.controller(name) for name in names]
     nodes: list[NodeSpec] = []

@@ -18,5 +18,7 @@ events:
 controllers:
   gpi: {type: gpi, initial_gain: [[0, 0, 0, 0, 0, 1]]}
   offpolicy: {type: offpolicy, initial_gain: [[0, 0, 0, 0, 0, 1]]}
+  adaptive_lqr: {type: adaptive_lqr, initial_gain: [[0, 0, 0, 0, 0, 1]]}
+  adaptive_lqr_b: {type: adaptive_lqr, model: A, initial_gain: [[0, 0, 0, 0, 0, 1]]}
   lqr: {type: lqr}
   safe: {type: linear, K: [[0, 0, 0, 0, 0, 1]]}

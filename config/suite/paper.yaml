@@ -1,6 +1,7 @@
 # Suite plant "paper": the seed paper's experiment (section 5, eq. 28-31), as config/paper.yaml:
 # 2 masses (n = 4, L = 10), k3 = 30 -> 0.3 N/m at 30 s (state reset to x0), force on mass 2.
-# Learner entries give only type and initial_gain (the damping law u = -4 x2'): every other
+# Learner entries give only type and initial_gain (the damping law u = -4 x2'; adaptive_lqr_b
+# also model: A, the variant that knows B like gpi): every other
 # setting is the learner's default. bench/suite.py runs every plant x learner.
 name: paper
 description: 2-mass chain, wall spring k3 30 -> 0.3 N/m at 30 s (the seed paper)
@@ -18,5 +19,7 @@ events:
 controllers:
   gpi: {type: gpi, initial_gain: [[0, 0, 0, 4]]}
   offpolicy: {type: offpolicy, initial_gain: [[0, 0, 0, 4]]}
+  adaptive_lqr: {type: adaptive_lqr, initial_gain: [[0, 0, 0, 4]]}
+  adaptive_lqr_b: {type: adaptive_lqr, model: A, initial_gain: [[0, 0, 0, 4]]}
   lqr: {type: lqr}
   safe: {type: linear, K: [[0, 0, 0, 4]]}

@@ -16,5 +16,7 @@ events:
 controllers:
   gpi: {type: gpi, initial_gain: [[0, 0, 0]]}
   offpolicy: {type: offpolicy, initial_gain: [[0, 0, 0]]}
+  adaptive_lqr: {type: adaptive_lqr, initial_gain: [[0, 0, 0]]}
+  adaptive_lqr_b: {type: adaptive_lqr, model: A, initial_gain: [[0, 0, 0]]}
   lqr: {type: lqr}
   safe: {type: linear, K: [[0, 0, 0]]}

@@ -17,5 +17,7 @@ events:
 controllers:
   gpi: {type: gpi, initial_gain: [[0, 4, 0, 0, 0, 0], [0, 0, 0, 0, 0, 4]]}
   offpolicy: {type: offpolicy, initial_gain: [[0, 4, 0, 0, 0, 0], [0, 0, 0, 0, 0, 4]]}
+  adaptive_lqr: {type: adaptive_lqr, initial_gain: [[0, 4, 0, 0, 0, 0], [0, 0, 0, 0, 0, 4]]}
+  adaptive_lqr_b: {type: adaptive_lqr, model: A, initial_gain: [[0, 4, 0, 0, 0, 0], [0, 0, 0, 0, 0, 4]]}
   lqr: {type: lqr}
   safe: {type: linear, K: [[0, 4, 0, 0, 0, 0], [0, 0, 0, 0, 0, 4]]}

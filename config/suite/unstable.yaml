@@ -17,5 +17,7 @@ events:
 controllers:
   gpi: {type: gpi, initial_gain: [[6, 6, 3]]}
   offpolicy: {type: offpolicy, initial_gain: [[6, 6, 3]]}
+  adaptive_lqr: {type: adaptive_lqr, initial_gain: [[6, 6, 3]]}
+  adaptive_lqr_b: {type: adaptive_lqr, model: A, initial_gain: [[6, 6, 3]]}
   lqr: {type: lqr}
   safe: {type: linear, K: [[6, 6, 3]]}

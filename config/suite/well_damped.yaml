@@ -17,5 +17,7 @@ events:
 controllers:
   gpi: {type: gpi, initial_gain: [[0.01277726, 0.0108814, 0.09890972, 0.19340249]]}
   offpolicy: {type: offpolicy, initial_gain: [[0.01277726, 0.0108814, 0.09890972, 0.19340249]]}
+  adaptive_lqr: {type: adaptive_lqr, initial_gain: [[0.01277726, 0.0108814, 0.09890972, 0.19340249]]}
+  adaptive_lqr_b: {type: adaptive_lqr, model: A, initial_gain: [[0.01277726, 0.0108814, 0.09890972, 0.19340249]]}
   lqr: {type: lqr}
   safe: {type: linear, K: [[0.01277726, 0.0108814, 0.09890972, 0.19340249]]}

@@ -115,16 +115,30 @@ class PolynomialBasis:
         self.L2 = q.L
         # exponents of each partial derivative (clipped at 0 where the factor α_i is 0 anyway)
         self._d_exponents = np.maximum(self.exponents[None, :, :] - np.eye(self.n, dtype=int)[:, None, :], 0)
+        self._top = int(self.exponents.max())
+        self._state = np.arange(self.n)
+        # flat indices into the (n, top + 1) table of powers x_i^p: one gather per product
+        self._f_index = self._state[None, :] * (self._top + 1) + self.exponents                  # (L, n)
+        self._g_index = self._state[None, None, :] * (self._top + 1) + self._d_exponents         # (n, L, n)
+        self._g_factor = self.exponents.T.astype(float)                                          # (n, L)
+
+    def _powers(self, X: np.ndarray) -> np.ndarray:
+        """``x_i^p`` for ``p = 0 ... top``, flattened per sample: shape ``(N, n (top + 1))``."""
+        pw = np.empty((X.shape[0], self.n, self._top + 1))
+        pw[:, :, 0] = 1.0
+        for p in range(1, self._top + 1):
+            pw[:, :, p] = pw[:, :, p - 1] * X
+        return pw.reshape(X.shape[0], -1)
 
     def features(self, X: np.ndarray) -> np.ndarray:
         X = np.atleast_2d(np.asarray(X, float))
-        return np.prod(X[:, None, :] ** self.exponents[None, :, :], axis=2)
+        return np.prod(self._powers(X)[:, self._f_index], axis=2)
 
     def gradient(self, X: np.ndarray) -> np.ndarray:
         """``G[k, j, i] = α_ji x_k^(α_j - e_i)``."""
         X = np.atleast_2d(np.asarray(X, float))
-        powers = np.prod(X[:, None, None, :] ** self._d_exponents[None], axis=3)  # (N, n, L)
-        return np.transpose(powers * self.exponents.T[None], (0, 2, 1))
+        powers = np.prod(self._powers(X)[:, self._g_index], axis=3) * self._g_factor  # (N, n, L)
+        return np.transpose(powers, (0, 2, 1))
 
     def quadratic_matrix(self, W: np.ndarray) -> np.ndarray:
         """``P`` of the degree-2 part ``x'Px`` of ``W'φ(x)`` (the value's Hessian / 2 at 0)."""

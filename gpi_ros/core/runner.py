@@ -5,8 +5,9 @@ Timing convention (the same as the ROS plant node): sample ``k`` is the state
 over ``[t_{k-1}, t_k)``. The controller observes sample ``k``, then computes
 ``u_k = act(t_k, x_k)``, which the plant holds over the next period (exact ZOH).
 An event at time ``t_e`` applies at the first sample with ``t_k >= t_e``, before
-the controller sees it; during a ramp event (a drift over ``[t_e, t_e + ramp]``) every
-period runs the plant with the parameters at its start sample. With a sensor model (``scenario.sensor``) the controller
+the controller sees it; during a ramp event (a drift over ``[t_e, t_e + ramp]``) each step
+of its staircase (:data:`~gpi_ros.core.scenario.RAMP_STEP`) applies at the first sample at or
+after the step's start. With a sensor model (``scenario.sensor``) the controller
 observes ``y_k`` (noisy) instead of ``x_k``, and a dropped sample is not observed:
 the plant holds the previous command over that period, as the plant node does.
 
@@ -27,7 +28,7 @@ import numpy as np
 
 from .controllers import Controller
 from .events import LearnerEvent
-from .scenario import Scenario, build_controller
+from .scenario import RAMP_STEP, Scenario, build_controller
 from .windowing import TIME_TOLERANCE
 
 
@@ -112,22 +113,27 @@ def simulate(scenario: Scenario, controller: Controller, name: str = "controller
     u_held = np.zeros(m)
     probing = np.zeros(N + 1, dtype=bool)
     ramp = None  # (event, parameters at its start, plant at its start) while a drift runs
+    ramp_step, ramp_next = -1, N  # the drift's current step, the sample where the next one starts
     k = 0
     while True:
         while pending and pending[0][0] == k:  # plant events at this sample
             _, ev = pending.pop(0)
             if ev.ramp > 0:
-                ramp = (ev, {name: plant.parameters[name] for name in ev.set}, plant)
+                ramp, ramp_step = (ev, {name: plant.parameters[name] for name in ev.set}, plant), -1
             else:
                 plant = plant.with_parameters(ev.set)
             if ev.reset_state:
                 x = (scenario.x0 if ev.x0 is None else ev.x0).copy()
                 events += controller.notify_state_reset(t[k])
-        if ramp is not None:  # drift: this period's parameters
+        if ramp is not None:  # drift: the parameters of this sample's staircase step
             ev, start, base = ramp
-            plant = base.with_parameters(ev.parameters_at(start, t[k]))
-            if t[k] >= ev.t + ev.ramp - TIME_TOLERANCE:
+            j = ev.ramp_steps(t[k])
+            if j != ramp_step:
+                plant, ramp_step = base.with_parameters(ev.parameters_at(start, t[k])), j
+            if j * RAMP_STEP >= ev.ramp - TIME_TOLERANCE:  # the drift has reached the target
                 ramp = None
+            else:
+                ramp_next = max(k + 1, math.ceil((ev.t + (j + 1) * RAMP_STEP) * scenario.rate_hz - 1e-9))
         X[k] = x
         if sensor.active:  # the controller sees measurements; a dropped sample gets no new command
             y = sensor.measure(x, k)
@@ -159,7 +165,7 @@ def simulate(scenario: Scenario, controller: Controller, name: str = "controller
             k_decision = max(k + 1, math.ceil((decision - TIME_TOLERANCE) / dt - 1e-9))
         else:
             k_decision = N if decision > 0 else k + 1
-        k_end = min(k_decision, pending[0][0] if pending else N, N, k + 1 if ramp is not None else N)
+        k_end = min(k_decision, pending[0][0] if pending else N, N, ramp_next if ramp is not None else N)
         k_end = max(k_end, k + 1)
         Xb, Ub, cb = zoh.rollout(x, K, k_end - k)
         X[k + 1 : k_end + 1] = Xb[1:]

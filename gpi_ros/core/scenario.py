@@ -20,12 +20,14 @@ A scenario is a YAML mapping (``config/paper.yaml`` is the seed paper's section 
       gpi: {type: gpi, T: 6.6, n: 30, delta1: 1.0e-10, delta2: 1.0, W0: [0,0,0,0,0,0,0,0,0,4]}
       lqr: {type: lqr}        # designed for the plant as configured (before any event)
       damping: {type: linear, K: [[0, 0, 0, 4]]}
+      ce: {type: adaptive_lqr, initial_gain: [[0, 0, 0, 4]]}   # RLS + CARE (model: AB or A)
 
 Every field is validated; errors are :class:`ConfigError` naming the dotted field.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -35,6 +37,7 @@ import yaml
 
 from plant_sim.models import DuffingChain, LinearPlant, MassSpringChain, Plant
 
+from .adaptive_lqr import AdaptiveLqr, AdaptiveLqrConfig
 from .basis import PolynomialBasis, QuadraticBasis, make_basis
 from .controllers import Controller, LinearFeedback
 from .errors import ConfigError
@@ -45,10 +48,13 @@ from .probing import ProbingConfig
 from .sensor import SensorModel
 from .validation import as_matrix, as_vector, check_pd, check_psd, positive
 
-CONTROLLER_TYPES = ("gpi", "offpolicy", "lqr", "linear")
+CONTROLLER_TYPES = ("gpi", "offpolicy", "adaptive_lqr", "lqr", "linear")
 _GPI_FIELDS = {f for f in GpiConfig.__dataclass_fields__}
 _OFFPOLICY_FIELDS = {f for f in OffPolicyConfig.__dataclass_fields__}
 _PROBING_FIELDS = {f for f in ProbingConfig.__dataclass_fields__}
+_ADAPTIVE_FIELDS = {f for f in AdaptiveLqrConfig.__dataclass_fields__}
+#: Step (s) of a drifting parameter's staircase (:class:`PlantEvent` with ``ramp``): 50 steps per second
+RAMP_STEP = 0.02
 
 
 @dataclass(frozen=True)
@@ -56,8 +62,10 @@ class PlantEvent:
     """At time ``t`` set plant parameters and optionally reset the state.
 
     With ``ramp > 0`` the parameters drift linearly from their values at ``t`` to ``set``
-    over ``[t, t + ramp]`` instead of jumping: each control period ``[t_k, t_{k+1})`` runs the
-    plant with the values at ``t_k``, ``p(t_k) = p(t) + (set - p(t)) min(1, (t_k - t) / ramp)``.
+    over ``[t, t + ramp]`` instead of jumping, as a staircase of :data:`RAMP_STEP` s steps:
+    ``p(τ) = p(t) + (set - p(t)) min(1, j·RAMP_STEP / ramp)`` on the ``j``-th step
+    ``τ ∈ [t + j·RAMP_STEP, t + (j+1)·RAMP_STEP)`` (each step a plant with an exact ZOH; a
+    new ZOH per control period would cost a matrix exponential per sample).
     """
 
     t: float
@@ -66,9 +74,13 @@ class PlantEvent:
     x0: np.ndarray | None = None
     ramp: float = 0.0
 
+    def ramp_steps(self, t: float) -> int:
+        """Number ``j`` of the drift's step that contains time ``t`` (0 at the event)."""
+        return max(0, math.floor((t - self.t) / RAMP_STEP + 1e-9))
+
     def parameters_at(self, start: Mapping[str, float], t: float) -> dict[str, float]:
         """The ramped parameters at time ``t`` from their values ``start`` at the event."""
-        frac = 1.0 if self.ramp <= 0 else min(1.0, max(0.0, (t - self.t) / self.ramp))
+        frac = 1.0 if self.ramp <= 0 else min(1.0, self.ramp_steps(t) * RAMP_STEP / self.ramp)
         return {k: start[k] + (v - start[k]) * frac for k, v in self.set.items()}
 
 
@@ -234,6 +246,13 @@ def build_controller(spec: ControllerSpec, scenario: Scenario) -> Controller:
             return make_offpolicy_learner(opts, scenario.plant.n, scenario.plant.m, scenario.Q, scenario.R)
         except ConfigError as exc:
             raise exc.under(where) from None
+    if spec.type == "adaptive_lqr":  # model AB: knows nothing; model A: knows B like GPI
+        B = as_matrix(opts["B"], f"{where}.B", (scenario.plant.n, scenario.plant.m)) if "B" in opts else (
+            None if nominal is None else nominal[1])
+        try:
+            return make_adaptive_lqr(opts, scenario.plant.n, scenario.plant.m, scenario.Q, scenario.R, B)
+        except ConfigError as exc:
+            raise exc.under(where) from None
     # gpi: the learner knows B (the paper's assumption) but never A
     B = as_matrix(opts["B"], f"{where}.B", (scenario.plant.n, scenario.plant.m)) if "B" in opts else nominal[1]
     try:
@@ -279,6 +298,25 @@ def make_offpolicy_learner(options: Mapping[str, Any], n: int, m: int, Q: np.nda
     return OffPolicyLearner(n, m, Q, R, as_matrix(options["initial_gain"], "initial_gain", (m, n)), config)
 
 
+def make_adaptive_lqr(options: Mapping[str, Any], n: int, m: int, Q: np.ndarray, R: np.ndarray,
+                      B: np.ndarray | None) -> AdaptiveLqr:
+    """An adaptive LQR from option values: :class:`AdaptiveLqrConfig` fields, ``probing`` (a
+    mapping of :class:`ProbingConfig` fields), ``initial_gain`` (the safe ``K0``) and the known
+    ``B`` (used by ``model: A`` only)."""
+    probing = options.get("probing")
+    if probing is not None:
+        probing = dict(_mapping(probing, "probing"))
+        unknown = sorted(set(probing) - _PROBING_FIELDS)
+        if unknown:
+            raise ConfigError(f"probing.{unknown[0]}", f"unknown field; allowed: {', '.join(sorted(_PROBING_FIELDS))}")
+        probing = ProbingConfig(**probing)
+    config = AdaptiveLqrConfig(**{k: v for k, v in options.items() if k in _ADAPTIVE_FIELDS and k != "probing"},
+                               probing=probing)
+    if options.get("initial_gain") is None:
+        raise ConfigError("initial_gain", "required: a stabilizing K0 (m x n), e.g. [[0, 0, 0, 4]]")
+    return AdaptiveLqr(n, m, Q, R, as_matrix(options["initial_gain"], "initial_gain", (m, n)), B, config)
+
+
 # ----------------------------------------------------------------- helpers
 def _mapping(value: Any, name: str) -> Mapping[str, Any]:
     if not isinstance(value, Mapping):
@@ -319,6 +357,9 @@ def _events(items: Any, plant: Plant, duration: float) -> tuple[PlantEvent, ...]
                 raise ConfigError(f"{where}.ramp", "a ramp needs named plant parameters to drift "
                                   f"({', '.join(current.parameters) or 'this plant has none'}), got "
                                   f"{', '.join(missing) or 'no set'}")
+            if abs(ramp / RAMP_STEP - round(ramp / RAMP_STEP)) > 1e-6:
+                raise ConfigError(f"{where}.ramp", f"expected a multiple of the drift's step {RAMP_STEP:g} s, "
+                                  f"got {ramp:g}")
             if t + ramp >= duration:
                 raise ConfigError(f"{where}.ramp", f"the drift must end before duration = {duration:g}, "
                                   f"ends at {t + ramp:g}")
@@ -361,6 +402,12 @@ def _controllers(items: Any, n: int, m: int) -> tuple[ControllerSpec, ...]:
             _keys(opts, where, required={"type", "initial_gain"}, optional=_OFFPOLICY_FIELDS)
             try:
                 make_offpolicy_learner(opts, n, m, np.eye(n), np.eye(m))
+            except ConfigError as exc:
+                raise exc.under(where) from None
+        elif kind == "adaptive_lqr":
+            _keys(opts, where, required={"type", "initial_gain"}, optional=_ADAPTIVE_FIELDS | {"B"})
+            try:
+                make_adaptive_lqr(opts, n, m, np.eye(n), np.eye(m), np.zeros((n, m)))
             except ConfigError as exc:
                 raise exc.under(where) from None
         else:
