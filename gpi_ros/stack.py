@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from gpi_ros.core.adaptive_lqr import AdaptiveLqrConfig
 from gpi_ros.core.errors import ConfigError
 from gpi_ros.core.scenario import Scenario, weight_matrix
 from gpi_ros.core.gpi import GpiConfig
@@ -31,8 +32,8 @@ from gpi_ros.core.probing import ProbingConfig
 
 LAYOUTS = ("side_by_side", "shared")
 CLOCK_MODES = ("realtime", "lockstep")
-_EXECUTABLES = {"gpi": "gpi_controller", "offpolicy": "gpi_controller", "lqr": "lqr_controller",
-                "linear": "lqr_controller"}
+_EXECUTABLES = {"gpi": "gpi_controller", "offpolicy": "gpi_controller", "adaptive_lqr": "gpi_controller",
+                "lqr": "lqr_controller", "linear": "lqr_controller"}
 
 
 @dataclass
@@ -254,11 +255,15 @@ def _controller_node(scenario: Scenario, spec, ns: str) -> NodeSpec:
                 params[f"learner.{key}"] = float(value) if isinstance(default, float) else value
         params.update(_probing_parameters(opts))
         return NodeSpec("gpi_controller", ns, spec.name, params)
-    if spec.type == "offpolicy":
-        params = {"name": spec.name, "learner.type": "offpolicy", "model.n": n, "model.m": m,
+    if spec.type in ("offpolicy", "adaptive_lqr"):  # the same node, learner.type selects the core object
+        params = {"name": spec.name, "learner.type": spec.type, "model.n": n, "model.m": m,
                   "cost.q": _flat(scenario.Q), "cost.r": _flat(scenario.R), "initial_gain": _flat(opts["initial_gain"])}
-        defaults = OffPolicyConfig()
-        for key in OffPolicyConfig.__dataclass_fields__:
+        if spec.type == "adaptive_lqr":  # model A knows B (model.b), like gpi
+            B = np.asarray(opts["B"], float).reshape(n, m) if "B" in opts else scenario.plant.linearization()[1]
+            params["model.b"] = _flat(B)
+        config = OffPolicyConfig if spec.type == "offpolicy" else AdaptiveLqrConfig
+        defaults = config()
+        for key in config.__dataclass_fields__:
             if key in opts and key not in ("max_gap", "probing"):
                 params[f"learner.{key}"] = float(opts[key]) if isinstance(getattr(defaults, key), float) else opts[key]
         params.update(_probing_parameters(opts))

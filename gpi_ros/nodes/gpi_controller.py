@@ -1,8 +1,10 @@
 """``gpi_controller``: the learning controller node.
 
 Wraps the core learner chosen by ``learner.type``: ``gpi`` (:class:`gpi_ros.core.gpi.GpiLearner`,
-needs ``B``) or ``offpolicy`` (:class:`gpi_ros.core.offpolicy.OffPolicyLearner`, needs
-neither ``A`` nor ``B``; it adds its probing signal to the command).
+needs ``B``), ``offpolicy`` (:class:`gpi_ros.core.offpolicy.OffPolicyLearner`, needs
+neither ``A`` nor ``B``; it adds its probing signal to the command) or ``adaptive_lqr``
+(:class:`gpi_ros.core.adaptive_lqr.AdaptiveLqr`, the certainty-equivalence competitor:
+``learner.model`` AB knows nothing, A knows ``B`` = ``model.b``).
 
 Subscribes ``state`` (PlantState); publishes ``command`` (ForceCommand, one per state
 sample, ``source`` = parameter ``name``) and ``gpi_status`` (GpiStatus, at every
@@ -25,12 +27,13 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from gpi_ros.core.adaptive_lqr import AdaptiveLqrConfig
 from gpi_ros.core.errors import ConfigError
 from gpi_ros.core.events import LearnerEvent
 from gpi_ros.core.gpi import GpiConfig
 from gpi_ros.core.offpolicy import OffPolicyConfig
 from gpi_ros.core.probing import ProbingConfig
-from gpi_ros.core.scenario import make_gpi_learner, make_offpolicy_learner
+from gpi_ros.core.scenario import make_adaptive_lqr, make_gpi_learner, make_offpolicy_learner
 from gpi_ros.nodes.common import (declare_state_qos, declare_stream_qos, STATUS_QOS, accepted, declare, declare_cost, flat_matrix,
                                   from_time, rejected, spin)
 from gpi_ros_interfaces.msg import ForceCommand, GpiStatus, PlantState
@@ -71,9 +74,20 @@ OFFPOLICY_PARAMS = {
     "noise_sigmas": (_OFF.noise_sigmas, "noise spreads added to the detection normalizer"),
     "filter_tau": (_OFF.filter_tau, "data prefilter time constant (s), 0 = off"),
 }
+_ADAPTIVE = AdaptiveLqrConfig()
+ADAPTIVE_PARAMS = {
+    "T": (_ADAPTIVE.T, "decision period (s): CARE on the estimate every T"),
+    "n": (_ADAPTIVE.n, "identification rows (sub-intervals) per decision period"),
+    "forgetting": (_ADAPTIVE.forgetting, "forgetting time constant (s) of old rows, 0 = none"),
+    "cond_max": (_ADAPTIVE.cond_max, "largest accepted condition number of the normalized regressor"),
+    "tol": (_ADAPTIVE.tol, "relative gain change below which a decision is not reported"),
+    "delta2": (_ADAPTIVE.delta2, "change detection threshold on the normalized prediction error"),
+    "detect_consecutive": (_ADAPTIVE.detect_consecutive, "sub-intervals above delta2 that mean a change"),
+    "noise_floor": (_ADAPTIVE.noise_floor, "added to the detection normalizer |dx|"),
+}
 _PROBE = ProbingConfig()
 PROBING_PARAMS = {name: (getattr(_PROBE, name), f"probing: {name}") for name in ProbingConfig.__dataclass_fields__}
-LEARNER_TYPES = ("gpi", "offpolicy")
+LEARNER_TYPES = ("gpi", "offpolicy", "adaptive_lqr")
 
 
 class GpiControllerNode(Node):
@@ -90,8 +104,8 @@ class GpiControllerNode(Node):
         self.B = flat_matrix(b, "model.b", n, m)
         self.Q, self.R = declare_cost(self, n, m)
         self.n, self.m = n, m
-        self.learner_type = declare(self, "learner.type", "gpi", "gpi (needs B) or offpolicy (needs neither A nor B)",
-                                    read_only=True)
+        self.learner_type = declare(self, "learner.type", "gpi", "gpi (needs B), offpolicy (needs neither A nor B) "
+                                    "or adaptive_lqr (RLS identification + CARE)", read_only=True)
         if self.learner_type not in LEARNER_TYPES:
             raise ConfigError("learner.type", f"expected one of {LEARNER_TYPES}, got {self.learner_type!r}")
         W0 = declare(self, "W0", Parameter.Type.DOUBLE_ARRAY,
@@ -105,6 +119,11 @@ class GpiControllerNode(Node):
                 self.options["initial_gain"] = None
             self._learner_params = LEARNER_PARAMS
             probing_defaults = GpiConfig().probing
+        elif self.learner_type == "adaptive_lqr":
+            self.options["model"] = declare(self, "learner.model", _ADAPTIVE.model, "adaptive_lqr: AB (identify A "
+                                            "and B) or A (B = model.b known)", read_only=True)
+            self._learner_params = ADAPTIVE_PARAMS
+            probing_defaults = AdaptiveLqrConfig(model=self.options["model"]).validated().probing
         else:
             self._learner_params = OFFPOLICY_PARAMS
             probing_defaults = OffPolicyConfig().probing
@@ -143,6 +162,8 @@ class GpiControllerNode(Node):
     def _make_learner(self, options: dict):
         if self.learner_type == "gpi":
             return make_gpi_learner(options, self.B, self.Q, self.R)
+        if self.learner_type == "adaptive_lqr":
+            return make_adaptive_lqr(options, self.n, self.m, self.Q, self.R, self.B)
         return make_offpolicy_learner(options, self.n, self.m, self.Q, self.R)
 
     # -------------------------------------------------------------- control
