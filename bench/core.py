@@ -21,13 +21,17 @@ Every measurement uses the scenarios of ``config/paper.yaml`` and
 
 4. ``scale``: the same window-end decision against the problem size, on mass-spring chains of
    N = 2 ... 8 masses (n = 4 ... 16 states, L = 10 ... 136 quadratic features), force on the
-   last mass, probing on all the time (0.1 N sines) so that every window carries data, rows
+   last mass, probing on all the time (Gaussian values of 0.1 N held 20 ms: broadband, so that
+   every window excites all L quadratic directions), rows
    of ``h = 20 ms``: ``gpi`` with ``n = 2L`` sub-intervals (1 sweep, the default),
    ``offpolicy`` with ``n = 2(L + mn)`` (its default 30 policy iterations at most),
-   ``adaptive_lqr`` (both models) with its defaults (its decision does not grow with the rows:
-   RLS statistics). The first window-end decision of each run is timed (``--scale-calls``
-   fresh copies); its kind (update / refused) and the per-sample ``observe() + act()`` median
-   over the run are listed too. Target: one update at n = 12 (L = 78) within 2 ms.
+   ``adaptive_lqr`` (both models), all with their other defaults. The first update of each
+   run (the first refusal if there is none in three windows) is timed (``--scale-calls``
+   fresh copies); its kind and the per-sample ``observe() + act()`` median over the first
+   second are listed too. A refused gpi/offpolicy window costs one fit (rows, least squares,
+   checks: the refusal comes after the solve), an update ``sweeps`` (gpi) or ``iterations``
+   (offpolicy) fits; the adaptive LQR's decision does not grow with the rows (RLS
+   statistics), an update is one CARE. Target: one update at n = 12 (L = 78) within 2 ms.
 
 Nothing here is a test: the script only prints numbers and PASS/FAIL against the
 targets; its exit code is 0 whatever the numbers are.
@@ -227,11 +231,10 @@ def scale_scenario(masses: int) -> Scenario:
     n, m = 2 * masses, 1
     L = n * (n + 1) // 2
     K0 = [[0.0] * (n - 1) + [1.0]]
-    probing = {"kind": "sines", "amplitude": 0.1, "duration": 0.0, "components": 8, "f_min": 0.1, "f_max": 3.0,
-               "seed": 1}
+    probing = {"kind": "random", "amplitude": 0.1, "duration": 0.0, "hold": 0.02, "seed": 1}
     n_gpi, n_off = 2 * L, 2 * (L + m * n)
     return parse_scenario({
-        "name": f"chain{masses}", "duration": SCALE_H * n_off + 1.0, "rate_hz": 1000.0,
+        "name": f"chain{masses}", "duration": 3 * SCALE_H * n_off + 0.5, "rate_hz": 1000.0,
         "plant": {"type": "mass_spring", "masses": [1.0] * masses, "springs": [1.0] * (masses + 1)},
         "x0": [0.1] + [0.0] * (n - 1),
         "controllers": {
@@ -251,8 +254,8 @@ def bench_scale(calls: int) -> list[Row]:
         n = scenario.plant.n
         L = n * (n + 1) // 2
         for name in scenario.names():
-            capture = capture_first_decision(scenario, name, kinds=("update", "rejected"))
-            times, sweeps = time_decide(capture, calls)
+            capture = capture_first_decision(scenario, name, kinds=("update", "rejected"), same_sweeps=False)
+            times, sweeps = time_decide(capture, calls, check=False)
             per_sample = replay_control_path(scenario, name, seconds=1.0)
             label = f"{capture.kind}" + (f", {sweeps} sweeps/iterations" if sweeps > 1 else "")
             target = SCALE_TARGET_S if n == SCALE_TARGET_N else None
@@ -292,18 +295,24 @@ class Capture:
     sweeps: int
 
 
-def capture_first_decision(scenario: Scenario, name: str, kinds: tuple[str, ...] = ("update",)) -> Capture:
+def capture_first_decision(scenario: Scenario, name: str, kinds: tuple[str, ...] = ("update",),
+                           same_sweeps: bool = True) -> Capture:
     """Replay the run of ``name`` up to its first update (or first event of ``kinds`` that is a
     window-end decision) and capture the learner at that decision.
 
     The closed loop is simulated once; a fresh learner fed the same samples reproduces
     the learner's state (the runner's batches and single samples give the same
     decisions). Its ``_decide`` is wrapped on one copy only, to deep-copy the learner
-    at the moment of the call; the source is not changed.
+    at the moment of the call; the source is not changed. With ``same_sweeps`` False the
+    replay may take another number of sweeps (on ill-conditioned data the rounding of the
+    batched integrals changes where the iteration stops); only the kind must match.
     """
     spec = scenario.controller(name)
     traj = simulate(scenario, build_controller(spec, scenario), name=name)
-    first = next(e for e in traj.events if e.kind in kinds and (e.kind == "update" or e.reason.startswith("window")))
+    decisions = [e for e in traj.events if e.kind in kinds and (e.kind == "update" or e.reason.startswith("window"))]
+    first = next((e for e in decisions if e.kind == "update"), decisions[0] if decisions else None)
+    if first is None:
+        raise BenchError(f"{name}: no window-end decision of kind {', '.join(kinds)} in the run")
     k = int(round(first.t * scenario.rate_hz))
     learner = build_controller(spec, scenario)
     _feed(learner, scenario, traj, 0, k)
@@ -317,7 +326,8 @@ def capture_first_decision(scenario: Scenario, name: str, kinds: tuple[str, ...]
 
     learner._decide = hook
     events = learner.observe(traj.t[k], traj.x[k], traj.u[k])
-    if "learner" not in captured or not events or events[-1].kind != first.kind or events[-1].sweeps != first.sweeps:
+    if "learner" not in captured or not events or events[-1].kind != first.kind or (
+            same_sweeps and events[-1].sweeps != first.sweeps):
         raise BenchError(f"{name}: replay did not reproduce the decision at t = {first.t:g} ({first.kind})")
     return Capture(before=before, at_decide=captured["learner"], t=float(traj.t[k]), x=traj.x[k].copy(),
                    u=traj.u[k].copy(), kind=first.kind, sweeps=first.sweeps)

@@ -147,7 +147,8 @@ def format_summary(results: list[dict]) -> str:
         for r in res["rows"]:
             if r["type"] in LEARNERS and r["controller"] not in learners:
                 learners.append(r["controller"])
-    lines = ["### Summary: largest phase-end gain error (and whether every phase ends stable)", "",
+    lines = ["### Summary: largest phase-end gain error over the constant phases (and whether they end stable)",
+             "",
              "| plant | " + " | ".join(learners) + " |", "|---|" + "|".join("---" for _ in learners) + "|"]
     for res in results:
         by_name = {r["controller"]: r for r in res["rows"]}
@@ -158,14 +159,16 @@ def format_summary(results: list[dict]) -> str:
                 cells.append("")
             elif "refused" in r:
                 cells.append("refused")
-            else:
-                errors = [e for e in r["gain_error"] if e is not None]
-                ok = all(s is not False for s in r["stable"])
+            else:  # constant phases only: a drift has no fixed K* (its row in the plant's table)
+                constant = [ph["kind"] != "ramp" for ph in res["plant"]["phases"]]
+                errors = [e for e, c in zip(r["gain_error"], constant) if e is not None and c]
+                ok = all(s is not False for s, c in zip(r["stable"], constant) if c)
                 cells.append(f"{_pct(max(errors)) if errors else '-'}{'' if ok else ' (unstable)'}")
         lines.append(f"| {res['plant']['name']} | " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append("Gain error: |K - K*| / |K*| at the end of each phase (the worst phase shown here); K* from "
-                 "python-control's LQR of the phase's true model.")
+    lines.append("Gain error: |K - K*| / |K*| at the end of each phase (the worst constant phase shown here; a "
+                 "drifting phase is in its plant's table); K* from python-control's LQR of the phase's true model "
+                 "(the Duffing chain: its linearization at x = 0). refused: the loader refuses the entry.")
     return "\n".join(lines)
 
 

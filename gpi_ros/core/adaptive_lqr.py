@@ -65,8 +65,9 @@ class AdaptiveLqrConfig:
     T, n
         Decision period (s) and sub-intervals (identification rows) per period.
     forgetting
-        Time constant (s) of the exponential forgetting of old rows; 0 = none (a detected change
-        clears the statistics anyway).
+        Time constant (s) of the exponential forgetting of old rows (0 = none): a detected change
+        clears the statistics, and forgetting lets the estimate follow a slow drift that the
+        detection does not catch (10 s: the data of the last few decision periods dominate).
     cond_max
         Largest accepted condition number of the normalized regressor (excitation check).
     tol
@@ -83,7 +84,7 @@ class AdaptiveLqrConfig:
     model: str = "AB"
     T: float = 1.0
     n: int = 20
-    forgetting: float = 0.0
+    forgetting: float = 10.0
     cond_max: float = 1e5
     tol: float = 1e-6
     delta2: float = 0.1

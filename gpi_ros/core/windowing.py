@@ -224,10 +224,15 @@ class WindowedLearner(ABC):
 
 
 class RowBuffer:
-    """Ring buffer of per-sub-interval rows of named arrays (one row per sub-interval).
+    """Buffer of per-sub-interval rows of named arrays (one row per sub-interval).
 
     The open row is at ``ptr``; :meth:`close` commits it. Each row remembers the number
-    of the window it belongs to (for :func:`cumulative_by_group`).
+    of the window it belongs to (for :func:`cumulative_by_group`). The committed rows are
+    always contiguous, ``[ptr - count, ptr)``: the storage holds ``2 * capacity`` rows and,
+    when a row opens at its end, the rows kept are moved to the front (amortized one row
+    copy per row). So :meth:`indices` is always a slice, a view: a fit never copies the
+    rows it reads (at L = 78 the ``L x L`` rows of 156 sub-intervals are 7.6 MB, and a
+    gather copy of them cost 70 times the product that uses them).
 
     Parameters
     ----------
@@ -239,10 +244,11 @@ class RowBuffer:
 
     def __init__(self, capacity: int, **shapes: tuple[int, ...]) -> None:
         self.capacity = int(capacity)
+        self._storage = 2 * self.capacity
         self.fields = tuple(shapes)
         for name, shape in shapes.items():
-            setattr(self, name, np.zeros((self.capacity, *shape)))
-        self.window = np.zeros(self.capacity, dtype=np.int64)
+            setattr(self, name, np.zeros((self._storage, *shape)))
+        self.window = np.zeros(self._storage, dtype=np.int64)
         self.ptr = 0           # open row
         self.count = 0         # committed rows
         self.last = -1         # most recently committed row
@@ -252,6 +258,13 @@ class RowBuffer:
         """Zero the row at ``ptr`` and set the given fields."""
         if self.count >= self.capacity:
             self.count = self.capacity - 1
+        if self.ptr >= self._storage:  # move the rows kept to the front
+            keep = slice(self.ptr - self.count, self.ptr)
+            for name in self.fields:
+                array = getattr(self, name)
+                array[: self.count] = array[keep]
+            self.window[: self.count] = self.window[keep]
+            self.ptr = self.count
         self.window_number += int(new_window)
         self.window[self.ptr] = self.window_number
         for name in self.fields:
@@ -265,23 +278,16 @@ class RowBuffer:
             getattr(self, name)[self.ptr] = value
         self.last = self.ptr
         self.count = min(self.count + 1, self.capacity)
-        self.ptr = (self.ptr + 1) % self.capacity
+        self.ptr += 1
 
     def clear(self) -> None:
         """Forget every committed row (the dynamics changed)."""
         self.count = 0
 
-    def indices(self, recent: int | None = None) -> slice | np.ndarray:
-        """Index of the ``recent`` last committed rows (all if None), oldest first.
-
-        A slice (a view, no copy) when those rows do not wrap around the ring, else an
-        index array; either selects the same rows of every field.
-        """
+    def indices(self, recent: int | None = None) -> slice:
+        """Slice of the ``recent`` last committed rows (all if None), oldest first (a view, no copy)."""
         k = self.count if recent is None else min(recent, self.count)
-        start = self.ptr - k
-        if start >= 0:
-            return slice(start, self.ptr)
-        return (start + np.arange(k)) % self.capacity
+        return slice(self.ptr - k, self.ptr)
 
 
 def cumulative_by_group(values: np.ndarray, groups: np.ndarray) -> np.ndarray:
