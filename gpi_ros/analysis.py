@@ -259,6 +259,7 @@ def _summary(infos: list[BagInfo], runs: list[PlantRun]) -> dict:
             "first_seq": int(run.seq[0]), "last_seq": int(run.seq[-1]),
             "missing_samples": int(run.seq[-1] - run.seq[0] + 1 - len(run.seq)),
             "missed_periods": run.missed_periods,
+            "missed_pct": 100.0 * run.missed_periods / max(1, int(run.seq[-1])),
             "latency_ms": {"count": int(finite.size), "missing": int(run.latency.size - finite.size),
                            "p50": _pct(finite, 50), "p99": _pct(finite, 99),
                            "max": float(finite.max()) if finite.size else None,
@@ -290,6 +291,25 @@ def _phase_dict(phase: Phase, revision: int | None, Q: np.ndarray, R: np.ndarray
             "K_opt": None if opt is None else opt.K.tolist(), "P_opt": None if opt is None else opt.P.tolist()}
 
 
+#: A run whose plant missed more than this share of its periods (%) is reported with a warning.
+MISSED_WARNING_PCT = 1.0
+
+
+def missed_warnings(summary: dict, limit: float = MISSED_WARNING_PCT) -> list[str]:
+    """One line per plant that missed more than ``limit`` % of its periods (late or no answer of
+    the selected controller when the step was due), with the numbers: such a run is not the
+    closed loop the scenario describes (the held commands change the trajectory and the costs)."""
+    lines = []
+    for name, c in summary["controllers"].items():
+        if c.get("missed_pct", 0.0) > limit:
+            lat = c["latency_ms"]
+            lines.append(f"WARNING: plant {name} missed {c['missed_periods']} of its {c['last_seq']} periods "
+                         f"({c['missed_pct']:.1f} % > {limit:g} %); on-time latency p99 "
+                         f"{_fmt(lat['p99'], '.3f', ' ms')}: its J is not the scenario's closed loop "
+                         f"(lower the rate, see docs/benchmarks.md)")
+    return lines
+
+
 # ----------------------------------------------------------------------------------- tables
 def format_tables(summary: dict) -> str:
     """The performance table (J per phase, gains, detection) and the timing table, as plain text."""
@@ -315,7 +335,8 @@ def format_markdown(summary: dict) -> str:
             params = ", ".join(f"{k}={v:g}" for k, v in p["parameters"].items()) or "-"
             lines.append(f"- {name} phase {i} [{p['start']:g}, {p['end']:g}) s, revision {p['revision']}: "
                          f"{params}; K* = {K}")
-    warnings = [f"- {name}: {w}" for name, c in summary["controllers"].items() for w in c["warnings"]]
+    warnings = [f"- **{w}**" for w in missed_warnings(summary)]
+    warnings += [f"- {name}: {w}" for name, c in summary["controllers"].items() for w in c["warnings"]]
     if warnings:
         lines += ["", "## Warnings", ""] + warnings
     if summary.get("figures"):
@@ -332,7 +353,8 @@ def _table_rows(summary: dict) -> tuple[tuple[list[str], list[list[str]]], tuple
         j_heads = [f"J phase {i}" for i in range(n_phases)]
     perf_heads = ["plant", "controller"] + j_heads + ["J total", "gain err (end)", "stable", "detect delay",
                                                        "converged after"]
-    timing_heads = ["plant", "samples", "missing", "missed periods", "latency p50", "p99", "max", "no command"]
+    timing_heads = ["plant", "samples", "missing", "missed periods", "missed %", "latency p50", "p99", "max",
+                    "no command"]
     perf, timing = [], []
     for name, c in controllers.items():
         applied = ", ".join(k or "(none)" for k in sorted(c["applied_controllers"], key=lambda k: -c[
@@ -346,7 +368,7 @@ def _table_rows(summary: dict) -> tuple[tuple[list[str], list[list[str]]], tuple
             _joined(c["convergence_time_s"], lambda d: f"{d:.2f} s")])
         lat = c["latency_ms"]
         timing.append([name, str(c["samples"]), str(c["missing_samples"]), str(c["missed_periods"]),
-                       _fmt(lat["p50"], ".3f", " ms"), _fmt(lat["p99"], ".3f", " ms"), _fmt(lat["max"], ".3f", " ms"),
+                       _fmt(c.get("missed_pct"), ".2f", " %"), _fmt(lat["p50"], ".3f", " ms"), _fmt(lat["p99"], ".3f", " ms"), _fmt(lat["max"], ".3f", " ms"),
                        str(lat["missing"])])
     return (perf_heads, perf), (timing_heads, timing)
 
@@ -414,6 +436,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GpiRosError as exc:  # BagError and AnalysisError included
         print(f"gpi-ros analyze: error: {exc}", file=sys.stderr)
         return 2
+    for line in missed_warnings(summary):
+        print(line, file=sys.stderr)
     if not args.quiet:
         print(format_tables(summary))
         print(f"wrote {Path(args.out) / 'summary.json'}, summary.md, " + ", ".join(summary["figures"]),

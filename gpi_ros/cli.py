@@ -9,16 +9,20 @@ import argparse
 import sys
 from pathlib import Path
 
-from gpi_ros.core.errors import GpiRosError
+from gpi_ros.core.errors import ConfigError, GpiRosError
+
+
+#: Real-time rate of ``gpi-ros demo`` (Hz): GPI and LQR side by side with the recorder hold it on
+#: this 2-core machine (README "Real time on this machine"); the plant's fastest mode is ~0.9 Hz.
+DEMO_RATE_HZ = 200.0
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
     from gpi_ros.core.metrics import phases_from_scenario, summarize
     from gpi_ros.core.runner import run_scenario, stderr_progress
-    from gpi_ros.core.scenario import load_scenario
     from gpi_ros.report import format_table, write_summary, write_trajectories
 
-    scenario = load_scenario(args.scenario)
+    scenario = _load_scenario(args)
     names = args.controllers.split(",") if args.controllers else None
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -50,11 +54,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0  # not reached
 
 
-def _scenario_stack(args: argparse.Namespace, clock_mode: str, extra_subscribers: int):
-    from gpi_ros.core.scenario import load_scenario
-    from gpi_ros.stack import build_stack
+def _load_scenario(args: argparse.Namespace):
+    """The scenario file, with ``--rate`` (when given) as its control rate."""
+    from gpi_ros.core.scenario import load_scenario, parse_scenario
 
     scenario = load_scenario(args.scenario)
+    rate = getattr(args, "rate", None)
+    if rate is not None:
+        if not rate > 0:
+            raise ConfigError("rate", f"expected a positive rate in Hz, got {rate!r}")
+        scenario = parse_scenario({**scenario.source, "rate_hz": float(rate)})
+    return scenario
+
+
+def _scenario_stack(args: argparse.Namespace, clock_mode: str, extra_subscribers: int):
+    from gpi_ros.stack import build_stack
+
+    scenario = _load_scenario(args)
     controllers = args.controllers.split(",") if args.controllers else None
     stack = build_stack(scenario, layout=args.layout, clock_mode=clock_mode, controllers=controllers,
                         namespace=args.namespace, select=args.select, extra_subscribers=extra_subscribers)
@@ -84,16 +100,22 @@ def _cmd_launch(args: argparse.Namespace) -> int:
           file=sys.stderr)
     result = launch(stack, run_dir, record=not args.no_record, composed=not args.separate, executor_kind=args.executor)
     print(f"finished in {result.wall_time:.1f} s", file=sys.stderr)
+    for line in result.missed_warnings():
+        print(line, file=sys.stderr)
     if result.bag is not None:
         print(f"recording: {result.bag}")
     return 0
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from gpi_ros.analysis import analyze, format_tables
+    from gpi_ros.analysis import analyze, format_tables, missed_warnings
+    from gpi_ros.core.metrics import summarize
+    from gpi_ros.core.runner import run_scenario
     from gpi_ros.launcher import launch
 
     args.layout, args.namespace, args.select = "side_by_side", "/plant", None
+    if args.rate is None and not args.fast:
+        args.rate = DEMO_RATE_HZ
     stack = _scenario_stack(args, "lockstep" if args.fast else "realtime", 1)
     out = Path(args.out)
     if out.exists() and any(out.iterdir()):
@@ -106,10 +128,36 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     result = launch(stack, out, composed=not args.separate)
     print(f"run finished in {result.wall_time:.1f} s wall; analysing {result.bag}", file=sys.stderr)
     summary = analyze([result.bag], out / "analysis")
-    print(f"\n{stack.scenario.name} through ROS 2 ({stack.clock_mode}): cost J per phase, recorded in {result.bag}\n")
+    offline = summarize(stack.scenario, run_scenario(stack.scenario, names=list(stack.controllers)))
+    rate = f"{stack.scenario.rate_hz:g} Hz"
+    print(f"\n{stack.scenario.name} through ROS 2 ({stack.clock_mode}, {rate}): cost J per phase, recorded in "
+          f"{result.bag}\n")
     print(format_tables(summary))
-    print(f"\nfigures and summary.md in {out / 'analysis'}; offline reference: gpi-ros sim {args.scenario} --out DIR")
+    print(f"\nthe same scenario offline (gpi-ros sim {args.scenario}{'' if args.rate is None else f' --rate {args.rate:g}'}"
+          f", {rate}, no ROS):\n")
+    print(comparison_table(summary, offline))
+    warnings = missed_warnings(summary)
+    for line in warnings:
+        print(line, file=sys.stderr)
+    print(f"\nfigures and summary.md in {out / 'analysis'}")
     return 0
+
+
+def comparison_table(ros: dict, offline: dict) -> str:
+    """J per phase through ROS next to the offline runner's, with the relative difference."""
+    rows = [["controller", "phase", "J through ROS", "J offline", "difference"]]
+    for name, block in ros["controllers"].items():
+        ref = offline["controllers"].get(name)
+        if ref is None:
+            continue
+        for mine, theirs in zip(block["J_phases"], ref["J_phases"]):
+            diff = (mine["J"] - theirs["J"]) / theirs["J"] if theirs["J"] else float("nan")
+            rows.append([name, f"[{theirs['start']:g},{theirs['end']:g}]", f"{mine['J']:.4g}", f"{theirs['J']:.4g}",
+                         f"{100 * diff:+.2f} %"])
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(v.ljust(w) for v, w in zip(r, widths)).rstrip() for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
 
 
 def _service_call(args: argparse.Namespace, srv_type, service: str, request) -> int:
@@ -179,6 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("sim", help="run a scenario offline (no ROS) and write summary, trajectories, figures")
     sim.add_argument("scenario", help="scenario YAML, e.g. config/paper.yaml")
     sim.add_argument("--out", "-o", required=True, help="output directory")
+    sim.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate (default: the scenario's)")
     sim.add_argument("--controllers", help="comma-separated subset of the scenario's controllers")
     sim.add_argument("--per-sample", action="store_true",
                      help="step sample by sample instead of vectorized blocks (same result, slower)")
@@ -195,6 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_stack_options(launch)
     launch.add_argument("--clock-mode", choices=("realtime", "lockstep"), default="realtime")
     launch.add_argument("--fast", action="store_true", help="lockstep: deterministic, as fast as possible")
+    launch.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate (default: the scenario's)")
     launch.add_argument("--out", "-o", help="run directory (default runs/<scenario>-<time>)")
     launch.add_argument("--no-record", action="store_true", help="do not record a bag")
     launch.add_argument("--separate", action="store_true",
@@ -210,6 +260,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--fast", action="store_true", help="lockstep instead of real time")
     demo.add_argument("--separate", action="store_true", help="one process per node (default: all nodes in one "
                       "process, the recorder in another)")
+    demo.add_argument("--rate", type=float, default=None, metavar="HZ",
+                      help=f"control rate (default {DEMO_RATE_HZ:g} Hz in real time: the highest rate this 2-core "
+                           "machine holds side by side with the recorder, README 'Real time'; --fast: the "
+                           "scenario's)")
     demo.add_argument("--out", "-o", default="runs/demo", help="output directory (default runs/demo)")
     _add_param_option(demo)
     demo.set_defaults(func=_cmd_demo)

@@ -16,7 +16,8 @@ from __future__ import annotations
 import os
 import sys
 import time
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import rclpy
@@ -36,14 +37,37 @@ class LaunchError(GpiRosError):
     """A node failed to start or the run did not finish in time."""
 
 
+#: A realtime run whose plant missed more than this share of its periods (%) ends with a warning.
+MISSED_WARNING_PCT = 1.0
+
+
 @dataclass
 class LaunchResult:
-    """What a launch produced."""
+    """What a launch produced; ``plant_stats`` are the plants' timing statistics (their
+    ``stats_file``: missed periods, latencies, CPU) by namespace."""
 
     run_dir: Path
     bag: Path | None
     wall_time: float
     exit_codes: dict[str, int]
+    plant_stats: dict[str, dict] = field(default_factory=dict)
+    clock_mode: str = "realtime"
+
+    def missed_warnings(self, limit: float = MISSED_WARNING_PCT) -> list[str]:
+        """One line per realtime plant that missed more than ``limit`` % of its periods, with the numbers."""
+        if self.clock_mode != "realtime":
+            return []
+        lines = []
+        for ns, stats in self.plant_stats.items():
+            pct = stats.get("missed_pct", 0.0)
+            if pct > limit:
+                every = stats.get("answer_latency_us", {}).get("p99", float("nan")) / 1e3
+                lines.append(f"WARNING: plant {ns} missed {pct:.1f} % of its periods "
+                             f"({stats['missed_periods']} late, {stats.get('skipped_periods', 0)} skipped, of "
+                             f"{stats['samples'] - 1 + stats.get('skipped_periods', 0)}; every-answer latency p99 "
+                             f"{every:.2f} ms): not the scenario's closed loop; lower the rate (--rate) or see "
+                             f"docs/benchmarks.md")
+        return lines
 
 
 def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: bool = True,
@@ -56,6 +80,11 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
+    stats_files = {}
+    for spec in stack.nodes:  # every plant writes its timing statistics (missed periods) for the report
+        if spec.executable == "plant_sim":
+            spec.parameters.setdefault("stats_file", str(run_dir / f"stats_{spec.namespace.strip('/') or 'root'}.json"))
+            stats_files[spec.namespace] = Path(spec.parameters["stats_file"])
     params = stack.write_params(run_dir / "params.yaml")
     bag = run_dir / "bag" if record else None
     duration = stack.scenario.duration
@@ -136,7 +165,8 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
     failed = {name: code for name, code in codes.items() if code not in (0, -2, 130)}
     if failed:
         raise LaunchError(f"nodes exited with errors {failed}\n{group.logs()[-6000:]}")
-    return LaunchResult(run_dir, bag, wall, codes)
+    stats = {ns: json.loads(path.read_text()) for ns, path in stats_files.items() if path.is_file()}
+    return LaunchResult(run_dir, bag, wall, codes, stats, stack.clock_mode)
 
 
 def recorder_arguments(stack: Stack, bag: Path) -> list[str]:

@@ -19,9 +19,12 @@ Clock modes
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import resource
+import sys
+import threading
 import time
 
 import numpy as np
@@ -38,14 +41,20 @@ from gpi_ros.nodes.executors import ResilientSpinner
 from gpi_ros.nodes.common import (flat_matrix, declare_stream_qos, LATCHED_QOS, accepted, declare, declare_cost, declare_plant, rejected,
                                   spin, to_time)
 from gpi_ros.core.validation import as_vector, positive
+from gpi_ros.nodes import cdr
 from gpi_ros_interfaces.msg import ForceCommand, PlantParams, PlantState
 from gpi_ros_interfaces.srv import InjectDamage, ResetPlant, SelectController
 
+from .schedule import TickSchedule
 from .simulator import PlantSimulator, Sample, damping_gain
 
 CLOCK_MODES = ("realtime", "lockstep")
 NO_WAIT = Duration(seconds=0)
 LINGER_MIN_S = 1.0  # after the last sample, before the acknowledgements are checked
+MISSED_WARNING_PCT = 1.0  # a run that missed more than this share of its periods ends with a warning
+#: GIL switch interval of a realtime plant process (s): a loop thread waking for its tick waits at
+#: most this long for a thread running Python (the default, 5 ms, is five 1 kHz periods).
+SWITCH_INTERVAL = 1e-4
 
 
 class TimingRecorder:
@@ -77,7 +86,7 @@ class TimingRecorder:
         if 0 <= seq < self.answer.shape[0] and math.isnan(self.answer[seq]):
             self.answer[seq] = received - self.published_by_seq[seq]
 
-    def summary(self, dt: float, missed: int, overruns: int) -> dict:
+    def summary(self, dt: float, missed: int, overruns: int, skipped: int = 0) -> dict:
         k = min(self.count, self.publish.shape[0])
         periods = np.diff(self.publish[:k])
         jitter = np.abs(periods - dt) * 1e6
@@ -88,6 +97,8 @@ class TimingRecorder:
         wall = float(self.publish[k - 1] - self.publish[0]) if k > 1 else float("nan")
         stats = {
             "samples": int(self.count), "missed_periods": int(missed), "overruns": int(overruns),
+            "skipped_periods": int(skipped),
+            "missed_pct": 100.0 * (missed + skipped) / max(1, self.count - 1 + skipped),
             "achieved_rate_hz": (k - 1) / wall if k > 1 and wall > 0 else float("nan"),
             "jitter_us": {"p50": pct(jitter, 50), "p99": pct(jitter, 99), "max": pct(jitter, 100)},
             "latency_us": {"p50": pct(lat, 50), "p99": pct(lat, 99), "max": pct(lat, 100)},
@@ -95,7 +106,8 @@ class TimingRecorder:
             "answer_latency_us": {"p50": pct(answers, 50), "p99": pct(answers, 99), "max": pct(answers, 100)},
             "cpu_s": usage.ru_utime + usage.ru_stime, "wall_s": wall,
         }
-        stats["text"] = (f"rate {stats['achieved_rate_hz']:.1f} Hz, jitter p99 {stats['jitter_us']['p99']:.0f} us, "
+        stats["text"] = (f"missed {stats['missed_pct']:.2f} % of the periods, "
+                         f"rate {stats['achieved_rate_hz']:.1f} Hz, jitter p99 {stats['jitter_us']['p99']:.0f} us, "
                          f"latency p50/p99 {stats['latency_us']['p50']:.0f}/{stats['latency_us']['p99']:.0f} us")
         return stats
 
@@ -121,9 +133,9 @@ class PlantSimNode(Node):
                                 "published (one per period), then stepping stops; 0 = forever", read_only=True)
         self.exit_when_done = declare(self, "exit_when_done", False, "exit the process once duration is reached",
                                       read_only=True)
-        self.wake_margin = declare(self, "wake_margin", 0.0003, "realtime: seconds before a tick at which the "
-                                   "loop stops sleeping in the executor and polls (executor wake-up overshoot)",
-                                   read_only=True)
+        self.wake_margin = declare(self, "wake_margin", 0.0003, "realtime: seconds before each tick at which "
+                                   "the loop thread stops sleeping and polls the clock (a sleeping thread wakes "
+                                   "late; 0 = sleep to the tick)", read_only=True)
         self.exit_linger = declare(self, "exit_linger", 5.0, "with exit_when_done: at most this many seconds "
                                    "the node keeps serving after the last sample, until every reliable subscriber "
                                    "(a recorder) has acknowledged every state", read_only=True)
@@ -176,23 +188,33 @@ class PlantSimNode(Node):
         # simulation time twice a second of wall time: cheap progress for launchers and dashboards
         self.progress_pub = self.create_publisher(Clock, "progress", 10)
         self.create_timer(0.5, self._on_progress)
-        self.command_sub = self.create_subscription(ForceCommand, "command", self._on_command, qos)
-        self.create_service(InjectDamage, "inject_damage", self._on_inject_damage)
-        self.create_service(ResetPlant, "reset", self._on_reset)
-        self.create_service(SelectController, "select_controller", self._on_select)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        # raw CDR both ways (gpi_ros.nodes.cdr): no rosidl conversion per period
+        self.command_sub = self.create_subscription(ForceCommand, "command", self._on_command, qos, raw=True)
+        self.create_service(InjectDamage, "inject_damage", self._locked(self._on_inject_damage))
+        self.create_service(ResetPlant, "reset", self._locked(self._on_reset))
+        self.create_service(SelectController, "select_controller", self._locked(self._on_select))
+        self.add_on_set_parameters_callback(self._locked(self._on_set_parameters))
 
-        self._msg = PlantState()
-        self._msg.header.frame_id = self.get_namespace()
+        self.frame_id = self.get_namespace()
+        #: serializes the loop thread's steps with the executor's callbacks (commands, services)
+        self.lock = threading.Lock()
         self._started = False
         self._finished = False
         self._bad_commands = 0
         self._publish_params(0.0)
         self.overruns = 0
+        self.skipped = 0  # periods the realtime loop skipped after falling behind (TickSchedule)
         self.timing = TimingRecorder(int(round(self.duration * rate)) if self.duration > 0 else 600_000)
         self.get_logger().info(
             f"plant_sim: {type(plant).__name__} n={plant.n} m={plant.m}, {rate:g} Hz {self.mode}, "
             f"controller={selected or '(none)'}")
+
+    def _locked(self, callback):
+        """``callback`` run under :attr:`lock` (the realtime loop steps on another thread)."""
+        def run(*args):
+            with self.lock:
+                return callback(*args)
+        return run
 
     # ------------------------------------------------------------- stepping
     def _start(self) -> None:
@@ -202,7 +224,8 @@ class PlantSimNode(Node):
 
     def _on_progress(self) -> None:
         msg = Clock()
-        to_time(msg.clock, self.sim.t)
+        with self.lock:
+            to_time(msg.clock, self.sim.t)
         self.progress_pub.publish(msg)
 
     @staticmethod
@@ -212,8 +235,9 @@ class PlantSimNode(Node):
 
     def _on_lockstep_watchdog(self) -> None:
         """Lockstep: step without the command once ``lockstep_timeout`` s have passed since the last sample."""
-        if self._started and not self._finished and time.monotonic() - self._published_mono > self.timeout:
-            self._step()
+        with self.lock:
+            if self._started and not self._finished and time.monotonic() - self._published_mono > self.timeout:
+                self._step()
 
     def _ready(self) -> bool:
         return (self.state_pub.get_subscription_count() >= self.min_subscribers
@@ -222,9 +246,11 @@ class PlantSimNode(Node):
     def _step(self) -> None:
         if self.duration > 0 and self.sim.seq + 1 >= round(self.duration * self.sim.rate_hz):
             self._finished = True
-            stats = self.timing.summary(self.sim.dt, self.sim.missed_periods, self.overruns)
+            stats = self.timing.summary(self.sim.dt, self.sim.missed_periods, self.overruns, self.skipped)
             self.get_logger().info(f"duration {self.duration:g} s reached: {self.sim.seq + 1} samples published, "
                                    f"{self.sim.missed_periods} missed periods; {stats['text']}")
+            if self.mode == "realtime" and stats["missed_pct"] > MISSED_WARNING_PCT:
+                self.get_logger().warning(missed_warning(self.get_namespace(), stats))
             if self.stats_file:
                 with open(self.stats_file, "w") as out:
                     json.dump(stats, out, indent=2)
@@ -246,28 +272,20 @@ class PlantSimNode(Node):
         if measured is None:
             self.dropped += 1
             return False
-        m = self._msg
-        to_time(m.header.stamp, sample.t)
-        m.seq = sample.seq
-        m.x = measured.tolist()
-        m.u_applied = sample.u_applied.tolist()
-        m.controller = sample.controller
-        m.step_cost = self._cost_since_published  # includes the periods of dropped samples
+        stamp = cdr.split_time(sample.t)
+        step_cost = self._cost_since_published  # includes the periods of dropped samples
         self._cost_since_published = 0.0
-        m.revision = sample.revision
-        m.flags = sample.flags
-        m.command_latency = sample.command_latency
-        m.command_on_time = sample.command_on_time
-        m.missed_periods = sample.missed_periods
         if self.clock_pub is not None:
             clock = Clock()
-            clock.clock = m.header.stamp
+            clock.clock.sec, clock.clock.nanosec = stamp
             self.clock_pub.publish(clock)
         now = time.time()
-        to_time(m.publish_stamp, now)
+        data = cdr.encode_state(stamp, self.frame_id, sample.seq, measured.tolist(), sample.u_applied.tolist(),
+                                sample.controller, step_cost, sample.revision, sample.flags, cdr.split_time(now),
+                                sample.command_latency, sample.command_on_time, sample.missed_periods)
         self.sim.mark_published(now)
         self._published_mono = time.monotonic()
-        self.state_pub.publish(m)
+        self.state_pub.publish(data)
         self.timing.record(self._published_mono, sample.command_latency, sample.seq)
         return True
 
@@ -289,19 +307,26 @@ class PlantSimNode(Node):
         self.params_pub.publish(msg)
 
     # ------------------------------------------------------------ callbacks
-    def _on_command(self, msg: ForceCommand) -> None:
+    def _on_command(self, data: bytes) -> None:
         received = time.monotonic()
         try:
-            due = self.sim.submit(msg.source, msg.state_seq, msg.u, time.time())
-        except ConfigError as exc:
+            source, state_seq, u = cdr.decode_command(data)
+        except (cdr.CdrError, UnicodeDecodeError) as exc:
             self._bad_commands += 1
-            self.get_logger().warning(f"ignored command from {msg.source!r}: {exc}",
+            self.get_logger().warning(f"ignored a command that is not a ForceCommand: {exc}",
                                       throttle_duration_sec=1.0)
             return
-        if msg.source == self.sim.selected:
-            self.timing.answered(msg.state_seq, received)
-        if due and self.mode == "lockstep" and self._started and not self._finished:
-            self._step()
+        with self.lock:
+            try:
+                due = self.sim.submit(source, state_seq, u, time.time())
+            except ConfigError as exc:
+                self._bad_commands += 1
+                self.get_logger().warning(f"ignored command from {source!r}: {exc}", throttle_duration_sec=1.0)
+                return
+            if source == self.sim.selected:
+                self.timing.answered(state_seq, received)
+            if due and self.mode == "lockstep" and self._started and not self._finished:
+                self._step()
 
     def _on_inject_damage(self, request: InjectDamage.Request, response: InjectDamage.Response):
         try:
@@ -362,11 +387,15 @@ def run_plants(executor, plants: list[PlantSimNode]) -> None:
     Several plants may share one executor (composition): they step at the same ticks. First
     every plant waits until ``min_subscribers`` state subscribers and ``min_controllers``
     command publishers are matched, so the run starts connected.
-    Realtime: sample ``k`` is published at ``t_start + k dt`` of the monotonic clock; between
-    ticks the executor handles commands and service calls (it sleeps in the executor until
-    ``wake_margin`` before the tick, then polls, because the executor's wake-up overshoots).
-    A tick more than 10 periods late is not caught up: the schedule restarts from now
-    (counted in ``overruns``). The loop ends when every plant is done (``exit_when_done``).
+    Before the first sample the start-up garbage is frozen (``gc.freeze``: a full collection
+    then walks only what the run allocates, microseconds instead of milliseconds) and the GIL
+    switch interval is shortened to :data:`SWITCH_INTERVAL` (a thread waiting for the
+    interpreter gets it within 0.1 ms instead of 5 ms).
+    Realtime: sample ``k`` is published at ``t_start + k dt`` of the monotonic clock by a
+    :class:`PlantLoop` thread; this thread's executor only handles commands and service calls
+    meanwhile. A tick more than 10 periods late is not caught up: the schedule restarts from
+    now (counted in ``overruns``, the periods in between in ``skipped``). The loop ends when
+    every plant is done (``exit_when_done``).
     """
     spin_once = ResilientSpinner(executor, plants[0].get_logger())
     while rclpy.ok() and not all(p._ready() for p in plants):
@@ -374,6 +403,9 @@ def run_plants(executor, plants: list[PlantSimNode]) -> None:
     modes = {p.mode for p in plants}
     if len(modes) > 1 or (len({p.sim.dt for p in plants}) > 1 and "realtime" in modes):
         raise ConfigError("clock_mode", "plants sharing a process need the same clock mode and rate")
+    gc.collect()
+    gc.freeze()
+    sys.setswitchinterval(SWITCH_INTERVAL)
     for plant in plants:
         plant._start()
 
@@ -397,26 +429,70 @@ def run_plants(executor, plants: list[PlantSimNode]) -> None:
         linger()
         return
     dt = plants[0].sim.dt
-    margin = min(plants[0].wake_margin, 0.5 * dt)
-    next_tick = time.monotonic() + dt
-    while rclpy.ok() and not done():
-        remaining = next_tick - time.monotonic()
-        if remaining > margin:
-            spin_once(remaining - margin)
-            continue
-        if remaining > 0:
-            spin_once(0.0)
-            continue
-        for plant in plants:
-            if not plant._finished:
-                plant._step()
-        next_tick += dt
-        if time.monotonic() - next_tick > 10 * dt:
-            for plant in plants:
-                plant.overruns += 1
-            next_tick = time.monotonic() + dt
+    thread = PlantLoop(plants, dt, plants[0].wake_margin)
+    thread.start()
+    try:
+        while rclpy.ok() and not done() and thread.error is None:  # the executor only does I/O
+            spin_once(0.05)
+    finally:
+        thread.stop()
+        thread.join(timeout=5.0)
+    if thread.error is not None:
+        raise thread.error
     if done():
         linger()
+
+
+class PlantLoop(threading.Thread):
+    """The realtime loop of one or more plants, on its own thread (the executor does only I/O).
+
+    Each tick of :class:`plant_sim.schedule.TickSchedule` (absolute monotonic times, a sleep
+    until ``wake_margin`` before the tick, then polling) steps every plant under its
+    :attr:`PlantSimNode.lock` and publishes the samples; the command callbacks run on the
+    executor's thread meanwhile. Ends when every plant is finished or :meth:`stop` is called;
+    an exception ends it and is kept in :attr:`error`.
+    """
+
+    def __init__(self, plants: list[PlantSimNode], dt: float, spin: float) -> None:
+        super().__init__(name="plant-loop", daemon=True)
+        self.plants = plants
+        self.schedule = TickSchedule(dt, time.monotonic() + dt, spin)
+        self.error: BaseException | None = None
+        self._stop_requested = threading.Event()
+
+    def stop(self) -> None:
+        """Ask the loop to end (it finishes the tick it is in)."""
+        self._stop_requested.set()
+
+    def run(self) -> None:
+        stop = self._stop_requested.is_set
+        try:
+            while not stop() and rclpy.ok():
+                if all(p._finished for p in self.plants):
+                    return
+                self.schedule.wait(stop=stop)
+                if stop():
+                    return
+                for plant in self.plants:
+                    if not plant._finished:
+                        with plant.lock:
+                            plant._step()
+                skipped = self.schedule.advance(time.monotonic())
+                if skipped:
+                    for plant in self.plants:
+                        plant.overruns += 1
+                        plant.skipped += skipped
+        except BaseException as exc:  # reported by run_plants on the main thread
+            self.error = exc
+
+
+def missed_warning(namespace: str, stats: dict) -> str:
+    """The end-of-run warning of a realtime plant that missed more than :data:`MISSED_WARNING_PCT` %."""
+    return (f"{namespace}: MISSED {stats['missed_pct']:.1f} % OF ITS PERIODS ({stats['missed_periods']} without the "
+            f"selected controller's answer in time, {stats['skipped_periods']} skipped by a loop that fell behind, "
+            f"of {stats['samples'] - 1 + stats['skipped_periods']}): the run is not the closed loop it simulates; "
+            f"every-answer latency p99 {stats['answer_latency_us']['p99'] / 1e3:.2f} ms. Lower rate_hz, or "
+            f"see docs/benchmarks.md")
 
 
 def main(args=None) -> int:

@@ -7,6 +7,10 @@ with the profile, readers receive user data on UDP loopback and own no such port
 
 from __future__ import annotations
 
+import os
+import re
+import shutil
+import subprocess
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -70,3 +74,35 @@ def test_node_process_owns_no_shared_memory_port_with_the_profile(tmp_path, prof
         assert not ports, f"shared-memory ports mapped despite the profile: {sorted(ports)}"
     else:  # the control: without the profile Fast DDS gives the node's readers a shared-memory port
         assert ports
+
+
+def test_profile_sets_large_socket_buffers_and_fast_heartbeats():
+    # the "domain 77 freeze": a recorder's 208 KiB receive buffer overflowed, and the repairs of
+    # the dropped reliable samples stalled the writers for 8-26 s (docs/benchmarks.md)
+    root = ET.parse(fastdds_profile()).getroot()
+    udp = root.find("dds:profiles/dds:transport_descriptors/dds:transport_descriptor", NS)
+    assert udp.find("dds:type", NS).text == "UDPv4"
+    assert int(udp.find("dds:receiveBufferSize", NS).text) >= 4 << 20
+    assert int(udp.find("dds:sendBufferSize", NS).text) >= 4 << 20
+    rtps = root.find("dds:profiles/dds:participant/dds:rtps", NS)
+    assert rtps.find("dds:userTransports/dds:transport_id", NS).text == udp.find("dds:transport_id", NS).text
+    assert rtps.find("dds:useBuiltinTransports", NS).text == "false"
+    period = root.find("dds:profiles/dds:data_writer/dds:times/dds:heartbeat_period", NS)
+    assert int(period.find("dds:sec", NS).text) == 0 and int(period.find("dds:nanosec", NS).text) <= 100_000_000
+
+
+@pytest.mark.skipif(shutil.which("ss") is None, reason="needs ss (iproute2) to read socket buffer sizes")
+def test_node_process_receives_on_sockets_with_the_profiles_buffer_size(tmp_path):
+    with ProcessGroup(tmp_path / "logs") as group:
+        plant = group.start_node("plant", "plant_sim", ["-r", "__ns:=/buffer_test"])
+        group.wait(lambda: "plant_sim: " in plant.log_path.read_text() or not plant.running(), 60.0)
+        assert plant.running(), plant.log_path.read_text()[-2000:]
+        lines = subprocess.run(["ss", "-uampn"], capture_output=True, text=True, timeout=10).stdout.splitlines()
+    base = 7400 + 250 * int(os.environ.get("ROS_DOMAIN_ID", "0"))  # RTPS well-known ports of the domain
+    sizes = {}
+    for i, line in enumerate(lines[:-1]):
+        if f"pid={plant.pid}," in line:
+            port = int(line.split()[3].rsplit(":", 1)[1])
+            if base <= port < base + 250:  # the receiving (listen) sockets, not the ephemeral send ones
+                sizes[port] = int(re.search(r"rb(\d+)", lines[i + 1]).group(1))
+    assert sizes and min(sizes.values()) >= 4 << 20, sizes  # the kernel reports twice the 4 MiB asked for

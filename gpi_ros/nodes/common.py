@@ -7,6 +7,7 @@ arrays and objects and back.
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 from typing import Any, Callable, Sequence
@@ -209,6 +210,8 @@ def serve(make_nodes: Callable[[], list[Node]], executor_kind: str, init_args: S
         if loops:
             type(loops[0]).run_group(executor, loops)
         else:
+            gc.collect()
+            gc.freeze()  # the start-up objects: a full collection no longer walks them (ms -> µs)
             spin_once = ResilientSpinner(executor, nodes[0].get_logger() if nodes else None)
             while rclpy.ok():
                 spin_once(0.1)

@@ -31,8 +31,9 @@ from gpi_ros.core.gpi import GpiConfig
 from gpi_ros.core.offpolicy import OffPolicyConfig
 from gpi_ros.core.probing import ProbingConfig
 from gpi_ros.core.scenario import make_gpi_learner, make_offpolicy_learner
+from gpi_ros.nodes import cdr
 from gpi_ros.nodes.common import (declare_state_qos, declare_stream_qos, STATUS_QOS, accepted, declare, declare_cost, flat_matrix,
-                                  from_time, rejected, spin)
+                                  rejected, spin)
 from gpi_ros_interfaces.msg import ForceCommand, GpiStatus, PlantState
 
 FLAG_STATE_RESET = PlantState.FLAG_STATE_RESET
@@ -129,10 +130,9 @@ class GpiControllerNode(Node):
         qos = declare_stream_qos(self)
         self.command_pub = self.create_publisher(ForceCommand, "command", qos)
         self.status_pub = self.create_publisher(GpiStatus, "gpi_status", STATUS_QOS)
-        self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos))
+        # raw CDR both ways (gpi_ros.nodes.cdr): no rosidl conversion per sample
+        self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos), raw=True)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._cmd = ForceCommand()
-        self._cmd.source = self.name
         self._last_seq = -1
         self._next_status = 0.0
         self._paused = False
@@ -146,11 +146,14 @@ class GpiControllerNode(Node):
         return make_offpolicy_learner(options, self.n, self.m, self.Q, self.R)
 
     # -------------------------------------------------------------- control
-    def _on_state(self, msg: PlantState) -> None:
+    def _on_state(self, data: bytes) -> None:
+        msg = cdr.read_state(data, self.get_logger())
+        if msg is None:
+            self.bad_messages += 1
+            return
         if msg.seq <= self._last_seq:
             return  # duplicate or stale sample
-        x = np.asarray(msg.x, float)
-        u = np.asarray(msg.u_applied, float)
+        x, u = msg.x, msg.u_applied
         if x.shape != (self.n,) or u.shape != (self.m,) or not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
             self.bad_messages += 1
             self.get_logger().warning(
@@ -159,7 +162,7 @@ class GpiControllerNode(Node):
                 throttle_duration_sec=1.0)
             return
         self._last_seq = msg.seq
-        t = from_time(msg.header.stamp)
+        t = msg.t
         events: list[LearnerEvent] = []
         if self.honor_reset and msg.flags & FLAG_STATE_RESET:
             events += self.learner.notify_state_reset(t)
@@ -171,11 +174,7 @@ class GpiControllerNode(Node):
             self._paused = False
             events += self.learner.observe(t, x, u)
         u_next = self.learner.act(t, x)
-        cmd = self._cmd
-        cmd.header.stamp = msg.header.stamp
-        cmd.state_seq = msg.seq
-        cmd.u = u_next.tolist()
-        self.command_pub.publish(cmd)
+        self.command_pub.publish(cdr.encode_command(msg.stamp, msg.seq, u_next.tolist(), self.name))
         for event in events:  # after the command: diagnostics never delay control
             if event.kind == "update" and self.weights_file and self.learner_type == "gpi":
                 save_weights(self.weights_file, event)  # saved before it is announced
@@ -184,9 +183,9 @@ class GpiControllerNode(Node):
             self._next_status = t + self.status_period
             self._publish_status(msg, GpiStatus.EVENT_STATUS, None)
 
-    def _publish_status(self, state: PlantState, kind: str, event: LearnerEvent | None) -> None:
+    def _publish_status(self, state: cdr.StateView, kind: str, event: LearnerEvent | None) -> None:
         status = GpiStatus()
-        status.header.stamp = state.header.stamp
+        status.header.stamp.sec, status.header.stamp.nanosec = state.stamp
         status.source = self.name
         status.iteration = self.learner.iteration
         status.event = kind

@@ -16,7 +16,8 @@ from rclpy.node import Node
 
 from gpi_ros.core.controllers import LinearFeedback
 from gpi_ros.core.lqr import lqr
-from gpi_ros.nodes.common import declare_state_qos, declare_stream_qos, declare, declare_cost, declare_plant, flat_matrix, from_time, spin
+from gpi_ros.nodes import cdr
+from gpi_ros.nodes.common import declare_state_qos, declare_stream_qos, declare, declare_cost, declare_plant, flat_matrix, spin
 from gpi_ros.core.errors import ConfigError
 from gpi_ros_interfaces.msg import ForceCommand, PlantState
 
@@ -44,24 +45,24 @@ class LqrControllerNode(Node):
         self.n, self.m = plant.n, plant.m
         qos = declare_stream_qos(self)
         self.command_pub = self.create_publisher(ForceCommand, "command", qos)
-        self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos))
-        self._cmd = ForceCommand()
-        self._cmd.source = self.name
+        # raw CDR both ways (gpi_ros.nodes.cdr): no rosidl conversion per sample
+        self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos), raw=True)
         self.bad_messages = 0
         self.get_logger().info(f"lqr_controller {self.name!r}: K = {np.array2string(gain, precision=4)}")
 
-    def _on_state(self, msg: PlantState) -> None:
-        x = np.asarray(msg.x, float)
+    def _on_state(self, data: bytes) -> None:
+        msg = cdr.read_state(data, self.get_logger())
+        if msg is None:
+            self.bad_messages += 1
+            return
+        x = msg.x
         if x.shape != (self.n,) or not np.all(np.isfinite(x)):
             self.bad_messages += 1
             self.get_logger().warning(f"ignored state seq {msg.seq}: expected {self.n} finite values, "
                                       f"got {x.shape[0]}", throttle_duration_sec=1.0)
             return
-        cmd = self._cmd
-        cmd.header.stamp = msg.header.stamp
-        cmd.state_seq = msg.seq
-        cmd.u = self.controller.act(from_time(msg.header.stamp), x).tolist()
-        self.command_pub.publish(cmd)
+        u = self.controller.act(msg.t, x).tolist()
+        self.command_pub.publish(cdr.encode_command(msg.stamp, msg.seq, u, self.name))
 
 
 def main(args=None) -> int:

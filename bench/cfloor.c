@@ -1,0 +1,125 @@
+/*
+ * The machine's C timing floor (compiled by bench/cfloor.py at bench time with gcc).
+ *
+ *   cfloor busy SECONDS PERIOD_S      busy-poll CLOCK_MONOTONIC, report the gaps
+ *   cfloor sleep SECONDS PERIOD_S     clock_nanosleep(TIMER_ABSTIME) to each tick, report lateness
+ *
+ * Prints one JSON object on stdout. No allocation inside the timed loop (arrays sized up front).
+ *
+ * busy: gaps between consecutive clock reads longer than 0.25 ms are stored; the report gives
+ *   counts over 0.5 / 1 / 2 / 10 ms, the largest, and the share of PERIOD_S grid periods that a
+ *   gap longer than half a period overlaps (what a loop that needs half its period would lose).
+ * sleep: the wake-up lateness (actual wake-up - tick) of every tick: p50 / p99 / max and the share
+ *   of ticks woken more than 0.5 ms, 1 ms and one period late.
+ */
+#define _GNU_SOURCE
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+static double now_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static int cmp_double(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+static double pct(double *sorted, long n, double q) {
+    if (n <= 0) return -1.0;
+    long i = (long)(q / 100.0 * (double)(n - 1) + 0.5);
+    return sorted[i];
+}
+
+static int busy(double seconds, double period) {
+    long cap = 2000000, n = 0;
+    double *at = malloc(sizeof(double) * cap), *len = malloc(sizeof(double) * cap);
+    if (!at || !len) return 1;
+    double start = now_s(), last = start, end = start + seconds;
+    while (last < end) {
+        double t = now_s();
+        if (t - last > 0.00025 && n < cap) {
+            at[n] = last - start;
+            len[n] = t - last;
+            n++;
+        }
+        last = t;
+    }
+    long over05 = 0, over1 = 0, over2 = 0, over10 = 0;
+    double maxgap = 0.0, lost = 0.0;
+    long periods = (long)(seconds / period);
+    char *hit = calloc((size_t)periods + 2, 1);
+    long hits = 0;
+    for (long i = 0; i < n; i++) {
+        double g = len[i];
+        if (g > 0.0005) { over05++; lost += g; }
+        if (g > 0.001) over1++;
+        if (g > 0.002) over2++;
+        if (g > 0.010) over10++;
+        if (g > maxgap) maxgap = g;
+        if (g > 0.5 * period) {
+            long a = (long)(at[i] / period), b = (long)((at[i] + g) / period);
+            for (long k = a; k <= b && k <= periods; k++) {
+                if (!hit[k]) { hit[k] = 1; hits++; }
+            }
+        }
+    }
+    printf("{\"mode\": \"busy\", \"seconds\": %.3f, \"period_s\": %.6f, \"gaps_over_0_5ms\": %ld, "
+           "\"gaps_over_1ms\": %ld, \"gaps_over_2ms\": %ld, \"gaps_over_10ms\": %ld, \"max_gap_ms\": %.3f, "
+           "\"lost_fraction\": %.6f, \"periods\": %ld, \"periods_hit\": %ld, \"periods_hit_pct\": %.4f}\n",
+           seconds, period, over05, over1, over2, over10, 1e3 * maxgap, lost / seconds, periods, hits,
+           periods > 0 ? 100.0 * (double)hits / (double)periods : 0.0);
+    free(at); free(len); free(hit);
+    return 0;
+}
+
+static int sleeper(double seconds, double period) {
+    long ticks = (long)(seconds / period);
+    if (ticks < 1) ticks = 1;
+    double *late = malloc(sizeof(double) * ticks);
+    if (!late) return 1;
+    struct timespec next;
+    clock_gettime(CLOCK_MONOTONIC, &next);
+    long step_ns = (long)(period * 1e9 + 0.5);
+    for (long k = 0; k < ticks; k++) {
+        next.tv_nsec += step_ns;
+        while (next.tv_nsec >= 1000000000L) { next.tv_nsec -= 1000000000L; next.tv_sec++; }
+        while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, NULL) != 0) {}
+        double tick = (double)next.tv_sec + 1e-9 * (double)next.tv_nsec;
+        late[k] = now_s() - tick;
+    }
+    long over05 = 0, over1 = 0, over_period = 0;
+    for (long k = 0; k < ticks; k++) {
+        if (late[k] > 0.0005) over05++;
+        if (late[k] > 0.001) over1++;
+        if (late[k] > period) over_period++;
+    }
+    qsort(late, (size_t)ticks, sizeof(double), cmp_double);
+    printf("{\"mode\": \"sleep\", \"seconds\": %.3f, \"period_s\": %.6f, \"ticks\": %ld, \"late_p50_us\": %.1f, "
+           "\"late_p99_us\": %.1f, \"late_max_us\": %.1f, \"late_over_0_5ms_pct\": %.4f, "
+           "\"late_over_1ms_pct\": %.4f, \"late_over_period_pct\": %.4f}\n",
+           seconds, period, ticks, 1e6 * pct(late, ticks, 50), 1e6 * pct(late, ticks, 99),
+           1e6 * late[ticks - 1], 100.0 * over05 / ticks, 100.0 * over1 / ticks, 100.0 * over_period / ticks);
+    free(late);
+    return 0;
+}
+
+int main(int argc, char **argv) {
+    if (argc != 4) {
+        fprintf(stderr, "usage: %s busy|sleep SECONDS PERIOD_S\n", argv[0]);
+        return 2;
+    }
+    double seconds = atof(argv[2]), period = atof(argv[3]);
+    if (seconds <= 0 || period <= 0) {
+        fprintf(stderr, "SECONDS and PERIOD_S must be positive\n");
+        return 2;
+    }
+    if (strcmp(argv[1], "busy") == 0) return busy(seconds, period);
+    if (strcmp(argv[1], "sleep") == 0) return sleeper(seconds, period);
+    fprintf(stderr, "unknown mode %s\n", argv[1]);
+    return 2;
+}
