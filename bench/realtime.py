@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    .venv/bin/python bench/realtime.py [--duration S] [--quick] [--json FILE] [--keep DIR] [--budget S]
+    .venv/bin/python bench/realtime.py [--duration S] [--quick | --goals] [--json FILE] [--keep DIR] [--budget S]
 
 and read the markdown tables it prints (``docs/benchmarks.md``, "Real time through DDS",
 explains each column). Every run is the real stack started by :func:`gpi_ros.launcher.launch`:
@@ -13,21 +13,25 @@ explains each column). Every run is the real stack started by :func:`gpi_ros.lau
    the nodes' default depth, the plant's default ``wake_margin``) at 100, 200, 500 and 1000 Hz.
 2. ``options`` at 1000 Hz, one option changed at a time from the default: composed (all
    nodes in one process, one executor), SingleThreadedExecutor, best effort depth 1,
-   ``wake_margin`` 0 (sleep in the executor until the tick), controllers' ``qos.state_depth``
-   1; each in 2 interleaved rounds (:func:`better` ranks them). The options that beat the
-   default are then run combined, and the best measured configuration runs the goals: 1000 Hz
-   for 60 s (and 200 Hz for a short run, when it is not the default). Options whose
+   ``wake_margin`` 0 (the loop thread sleeps to the tick instead of polling its last 0.3 ms),
+   controllers' ``qos.state_depth`` 1, ``SCHED_FIFO`` 50 (``GPI_ROS_SCHED_FIFO``); each in 2
+   interleaved rounds (:func:`better` ranks them). The options that beat the default are then
+   run combined, and the best measured configuration runs the 1000 Hz goal for 60 s; the 200 Hz
+   goal runs 60 s with separate processes. ``--goals`` runs only these two (the recommended
+   configuration taken as composed) and the scale table. Options whose
    controllers keep one state sample (depth 1) are timing only: they never join the
    combination nor become the recommendation (:attr:`Setting.learner_sees_every_sample`).
-3. ``scale``: N = 1, 2, 4, 8, 16 pairs at 100 Hz (default configuration, all plants started
+3. ``scale``: N = 1, 2, 4, 8, 16 pairs at 100 Hz (recommended configuration, all plants started
    together by a start gate) until more than 0.1 % of the periods are missed (if N = 1
    already misses more: until the share clearly grows, see :func:`scale_broken`), the CPUs
    saturate or the time budget is used up.
 
 Before every run, a raw two-process ping-pong (``bench/pingpong.py`` with the run's executor
 and QoS: 2000 round trips back to back, then one per control period with both sides idle in
-between) gives the DDS floor of that moment; a 5 s busy loop before and after everything gives
-the machine's stall floor (scheduling gaps any loop here sees, see :func:`stall_floor`).
+between) gives the DDS floor of that moment, and ``bench/cfloor.c`` (compiled with gcc at bench
+time, :mod:`cfloor`) the machine's C floor at the run's rate (a busy poll and a loop sleeping to
+each tick, 2 s each); a 5 s Python busy loop before and after everything gives the machine's
+stall floor (scheduling gaps any loop here sees, see :func:`stall_floor`).
 
 Per run: achieved rate, period jitter ``|actual - nominal|`` (p50/p99/max), missed periods
 (the plant's count of periods whose command had not arrived when the step was due, plus
@@ -78,6 +82,7 @@ from machine import cpu_model  # noqa: E402  (bench/machine.py)
 from gpi_ros.core.scenario import parse_scenario  # noqa: E402
 from gpi_ros.launcher import LaunchError, launch  # noqa: E402
 from gpi_ros.nodes.common import STREAM_QOS  # noqa: E402
+from gpi_ros.nodes.sched import SCHED_FIFO_ENV  # noqa: E402
 from gpi_ros.stack import Stack, build_stack  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -115,13 +120,15 @@ class Setting:
     wake_margin: float | None = None  # None: the plant's default
     state_depth: int | None = None    # None: the controllers' default (qos.state_depth)
     gated: bool = False               # all plants start together (start gate, see run_setting)
+    fifo: int | None = None           # SCHED_FIFO priority of the node processes (GPI_ROS_SCHED_FIFO)
 
     def options_text(self) -> str:
         """The options in words, e.g. ``separate, events, reliable/1000, wake default``."""
         wake = "default" if self.wake_margin is None else f"{self.wake_margin * 1e3:g} ms"
         state = "" if self.state_depth is None else f", state depth {self.state_depth}"
+        fifo = "" if self.fifo is None else f", SCHED_FIFO {self.fifo}"
         return (f"{'composed' if self.composed else 'separate'}, {self.executor}, "
-                f"{self.reliability}/{self.depth or DEFAULT_DEPTH}{state}, wake {wake}")
+                f"{self.reliability}/{self.depth or DEFAULT_DEPTH}{state}, wake {wake}{fifo}")
 
     @property
     def learner_sees_every_sample(self) -> bool:
@@ -134,7 +141,8 @@ class Setting:
 
     def key(self) -> tuple:
         """The options only (not the label, rate or duration)."""
-        return (self.composed, self.executor, self.reliability, self.depth, self.wake_margin, self.state_depth)
+        return (self.composed, self.executor, self.reliability, self.depth, self.wake_margin, self.state_depth,
+                self.fifo)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -147,6 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--goals", action="store_true",
                         help="only the goal runs (1 kHz composed and 200 Hz separate, 60 s or --duration) and the "
                              "scale table, with the floors; no rates or options tables")
+    parser.add_argument("--sched-fifo", type=int, default=None, metavar="PRIO",
+                        help="with --goals: every run's node processes under SCHED_FIFO at PRIO (GPI_ROS_SCHED_FIFO)")
     parser.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write every run as JSON")
     parser.add_argument("--keep", type=Path, default=None, metavar="DIR",
                         help="keep the run directories (logs, params, stats) under DIR")
@@ -166,6 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     workdir = Path(tempfile.mkdtemp(prefix="gpi_realtime_")) if args.keep is None else args.keep
     workdir.mkdir(parents=True, exist_ok=True)
     machine = machine_facts()
+    machine["goals_only"] = bool(args.goals)
     _log(f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; "
          f"runs of {duration:g} s in {workdir}")
     runs: list[dict] = []
@@ -182,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
                     replace(base, label="single executor", executor="single"),
                     replace(base, label="best effort, depth 1", reliability="best_effort", depth=1),
                     replace(base, label="wake_margin 0", wake_margin=0.0),
-                    replace(base, label="state depth 1", state_depth=1)]
+                    replace(base, label="state depth 1", state_depth=1),
+                    replace(base, label="SCHED_FIFO 50", fifo=50)]
         rounds = 0 if args.goals else 1 if args.quick else 2
         compared = variants if args.quick else [base] + variants
         for r in range(rounds):
@@ -195,7 +207,8 @@ def main(argv: list[str] | None = None) -> int:
         if not args.quick and not args.goals and combined.key() not in {s.key() for s in [base] + variants}:
             for r in range(rounds):
                 runs.append(_run(combined, "options", workdir, round_=r + 1))
-        if args.goals:  # the configuration gpi-ros launch and make demo use
+        if args.goals:  # the configuration gpi-ros launch uses (and, with --sched-fifo, make demo)
+            base = replace(base, fifo=args.sched_fifo)
             best = {"label": "composed", "setting": asdict(replace(base, label="composed", composed=True))}
         else:
             best = best_setting([row for row in runs if row["table"] == "options"])
@@ -263,12 +276,15 @@ def run_setting(setting: Setting, workdir: Path) -> dict:
                                          setting.reliability, "--gate-depth", str(setting.depth or DEFAULT_DEPTH)],
                                         stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                         start_new_session=True)
+        if setting.fifo is not None:  # the node processes inherit it (gpi_ros.nodes.sched); the recorder ignores it
+            os.environ[SCHED_FIFO_ENV] = str(setting.fifo)
         launch(stack, run_dir / "stack", record=False, progress=False, composed=setting.composed,
                executor_kind=setting.executor, timeout=30.0 + 3.0 * setting.duration + 4.0 * setting.pairs)
     except LaunchError as exc:
         text = str(exc)
         error = text if len(text) < 2000 else f"{text[:600]} [...] {text[-1200:]}"
     finally:
+        os.environ.pop(SCHED_FIFO_ENV, None)
         sampler.stop()
         if gate is not None:
             pingpong.stop(gate)
@@ -557,7 +573,8 @@ def combine(base: Setting, variants: list[Setting], rows: list[dict]) -> Setting
                                             else combined.reliability),
                                depth=variant.depth if variant.depth != base.depth else combined.depth,
                                wake_margin=(variant.wake_margin if variant.wake_margin != base.wake_margin
-                                            else combined.wake_margin))
+                                            else combined.wake_margin),
+                               fifo=variant.fifo if variant.fifo != base.fifo else combined.fifo)
     return replace(combined, label="combined")
 
 
@@ -628,7 +645,9 @@ def machine_facts() -> dict:
 def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quick: bool, duration: float,
            scale_stop: str = "") -> str:
     """The markdown report: machine, stall floor, the three tables, goals, notes."""
-    out = [f"### Results ({'--quick' if quick else 'full'}, runs of {duration:g} s)", "",
+    goal_s = max((r["setting"]["duration"] for r in runs if r["table"] == "goal"), default=GOAL_SECONDS)
+    mode = "--goals" if machine.get("goals_only") else "--quick" if quick else "full"
+    out = [f"### Results ({mode}, runs of {duration:g} s, goal runs of {goal_s:g} s)", "",
            f"- CPU: {machine['cpu_model']}, {machine['cores']} cores ({machine['usable_cores']} usable)",
            f"- CPython {machine['python']}, rclpy {machine['rclpy']}, Fast DDS {machine['fastdds']}, "
            f"{machine['rmw']}; {machine['platform']}",
@@ -650,7 +669,7 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
               ("options", "Options at 1000 Hz (one option changed from the default; 'combined' = every option "
                           "that beat the default and keeps every sample for the learner)"),
               ("goal", f"Goal runs: recommended configuration ({_options_of(best)}) at 1000 Hz, and separate "
-                       f"processes at 200 Hz, {GOAL_SECONDS:g} s each"),
+                       f"processes at 200 Hz, {goal_s:g} s each"),
               ("scale", f"Scale: N plant/controller pairs at {SCALE_RATE:g} Hz, recommended configuration "
                         f"({_options_of(best)})")]
     for table, title in tables:

@@ -15,6 +15,10 @@ from gpi_ros.core.errors import ConfigError, GpiRosError
 #: Real-time rate of ``gpi-ros demo`` (Hz): GPI and LQR side by side with the recorder hold it on
 #: this 2-core machine (README "Real time on this machine"); the plant's fastest mode is ~0.9 Hz.
 DEMO_RATE_HZ = 200.0
+#: SCHED_FIFO priority of the demo's node processes (0: off): on a machine shared with other work
+#: the stack then runs ahead of it (docs/benchmarks.md: 3.1 % instead of 47 % missed at 1 kHz
+#: under the same load). The recorder keeps normal scheduling.
+DEMO_SCHED_FIFO = 50
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
@@ -91,10 +95,24 @@ def _cmd_params(args: argparse.Namespace) -> int:
     return 0
 
 
+def _use_sched_fifo(priority: int | None) -> None:
+    """``--sched-fifo``: the node processes started from here run under SCHED_FIFO at ``priority``
+    (``GPI_ROS_SCHED_FIFO``, :mod:`gpi_ros.nodes.sched`; 0 or None: normal scheduling)."""
+    import os
+
+    from gpi_ros.nodes.sched import SCHED_FIFO_ENV
+
+    if priority:
+        os.environ[SCHED_FIFO_ENV] = str(int(priority))
+    elif priority == 0:
+        os.environ.pop(SCHED_FIFO_ENV, None)
+
+
 def _cmd_launch(args: argparse.Namespace) -> int:
     from gpi_ros.launcher import default_run_dir, launch
 
     stack = _scenario_stack(args, "lockstep" if args.fast else args.clock_mode, 0 if args.no_record else 1)
+    _use_sched_fifo(args.sched_fifo)
     run_dir = Path(args.out) if args.out else default_run_dir(stack.scenario.name)
     print(f"launching {len(stack.nodes)} nodes ({stack.layout}, {stack.clock_mode}) into {run_dir}",
           file=sys.stderr)
@@ -117,6 +135,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if args.rate is None and not args.fast:
         args.rate = DEMO_RATE_HZ
     stack = _scenario_stack(args, "lockstep" if args.fast else "realtime", 1)
+    _use_sched_fifo(args.sched_fifo if not args.fast else 0)
     out = Path(args.out)
     if out.exists() and any(out.iterdir()):
         import shutil
@@ -245,6 +264,9 @@ def build_parser() -> argparse.ArgumentParser:
     launch.add_argument("--clock-mode", choices=("realtime", "lockstep"), default="realtime")
     launch.add_argument("--fast", action="store_true", help="lockstep: deterministic, as fast as possible")
     launch.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate (default: the scenario's)")
+    launch.add_argument("--sched-fifo", type=int, default=None, metavar="PRIO",
+                        help="run the node processes under SCHED_FIFO at PRIO (1-99; needs root or CAP_SYS_NICE; "
+                             "default: GPI_ROS_SCHED_FIFO, else normal scheduling)")
     launch.add_argument("--out", "-o", help="run directory (default runs/<scenario>-<time>)")
     launch.add_argument("--no-record", action="store_true", help="do not record a bag")
     launch.add_argument("--separate", action="store_true",
@@ -264,6 +286,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help=f"control rate (default {DEMO_RATE_HZ:g} Hz in real time: the highest rate this 2-core "
                            "machine holds side by side with the recorder, README 'Real time'; --fast: the "
                            "scenario's)")
+    demo.add_argument("--sched-fifo", type=int, default=DEMO_SCHED_FIFO, metavar="PRIO",
+                      help=f"real time: the node processes run under SCHED_FIFO at PRIO (default {DEMO_SCHED_FIFO}; "
+                           "0: normal scheduling; refused without root or CAP_SYS_NICE, with a warning)")
     demo.add_argument("--out", "-o", default="runs/demo", help="output directory (default runs/demo)")
     _add_param_option(demo)
     demo.set_defaults(func=_cmd_demo)

@@ -24,6 +24,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from gpi_ros.core.errors import ConfigError
 from gpi_ros.nodes.executors import EXECUTORS, ResilientSpinner, make_executor  # noqa: F401 (re-exported)
+from gpi_ros.nodes.sched import apply_from_environment as apply_sched_fifo
 from gpi_ros.process import local_ros_defaults
 from gpi_ros.core.scenario import build_plant, weight_matrix
 from gpi_ros.core.validation import check_pd, check_psd
@@ -199,6 +200,7 @@ def serve(make_nodes: Callable[[], list[Node]], executor_kind: str, init_args: S
     and gives exit code 2.
     """
     local_ros_defaults()  # loopback discovery, the project's Fast DDS profile
+    apply_sched_fifo()  # opt-in (GPI_ROS_SCHED_FIFO), before the DDS threads exist so that they inherit it
     rclpy.init(args=init_args)
     nodes: list[Node] = []
     try:
