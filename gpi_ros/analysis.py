@@ -44,6 +44,7 @@ from gpi_ros.core.events import EVENT_KINDS, LearnerEvent
 from gpi_ros.core.metrics import Phase, summarize_trajectory
 from gpi_ros.core.runner import Trajectory
 from gpi_ros.report import write_summary
+from plant_sim.schedule import MISSED_WARNING_PCT
 
 STATE_TYPE = "gpi_ros_interfaces/msg/PlantState"
 STATUS_TYPE = "gpi_ros_interfaces/msg/GpiStatus"
@@ -291,8 +292,6 @@ def _phase_dict(phase: Phase, revision: int | None, Q: np.ndarray, R: np.ndarray
             "K_opt": None if opt is None else opt.K.tolist(), "P_opt": None if opt is None else opt.P.tolist()}
 
 
-#: A run whose plant missed more than this share of its periods (%) is reported with a warning.
-MISSED_WARNING_PCT = 1.0
 
 
 def missed_warnings(summary: dict, limit: float = MISSED_WARNING_PCT) -> list[str]:

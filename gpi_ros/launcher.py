@@ -29,6 +29,7 @@ from gpi_ros.nodes.common import from_time
 from gpi_ros.process import ProcessGroup, local_ros_defaults
 from gpi_ros.services import call_service, service_name
 from gpi_ros.stack import Stack
+from plant_sim.schedule import MISSED_WARNING_PCT
 from rosgraph_msgs.msg import Clock
 from gpi_ros_interfaces.srv import InjectDamage
 
@@ -37,8 +38,6 @@ class LaunchError(GpiRosError):
     """A node failed to start or the run did not finish in time."""
 
 
-#: A realtime run whose plant missed more than this share of its periods (%) ends with a warning.
-MISSED_WARNING_PCT = 1.0
 
 
 @dataclass

@@ -9,9 +9,11 @@ Topics (relative to the node namespace)
 Services
     ``inject_damage`` (InjectDamage), ``reset`` (ResetPlant), ``select_controller`` (SelectController).
 Clock modes
-    ``realtime``: a wall-clock timer at ``rate_hz``; each tick steps with the latest command
-    of the selected controller (a period without a command answering the last sample is
-    counted as missed, and the previous command is held).
+    ``realtime``: a loop thread of its own steps at ``rate_hz`` on absolute monotonic ticks
+    (:class:`PlantLoop`; the executor only handles commands and services meanwhile); each tick
+    steps with the latest command of the selected controller (a period without a command
+    answering the last sample is counted as missed, and the previous command is held). A run
+    that missed more than 1 % of its periods ends with a warning with the numbers.
     ``lockstep``: the plant steps as soon as the selected controller's command answering the
     last sample arrives, or after ``lockstep_timeout`` s of wall time (counted as missed);
     the run is deterministic and as fast as the machine allows.
@@ -45,13 +47,12 @@ from gpi_ros.nodes import cdr
 from gpi_ros_interfaces.msg import ForceCommand, PlantParams, PlantState
 from gpi_ros_interfaces.srv import InjectDamage, ResetPlant, SelectController
 
-from .schedule import TickSchedule
+from .schedule import MISSED_WARNING_PCT, TickSchedule
 from .simulator import PlantSimulator, Sample, damping_gain
 
 CLOCK_MODES = ("realtime", "lockstep")
 NO_WAIT = Duration(seconds=0)
 LINGER_MIN_S = 1.0  # after the last sample, before the acknowledgements are checked
-MISSED_WARNING_PCT = 1.0  # a run that missed more than this share of its periods ends with a warning
 #: GIL switch interval of a realtime plant process (s): a loop thread waking for its tick waits at
 #: most this long for a thread running Python (the default, 5 ms, is five 1 kHz periods).
 SWITCH_INTERVAL = 1e-4

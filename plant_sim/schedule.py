@@ -17,6 +17,10 @@ from typing import Callable
 
 from gpi_ros.core.errors import ConfigError
 
+#: A realtime run whose plant missed more than this share of its periods (%) ends with a warning
+#: (the plant's log, gpi-ros launch, gpi-ros analyze, gpi-ros demo).
+MISSED_WARNING_PCT = 1.0
+
 
 @dataclass
 class TickSchedule:
