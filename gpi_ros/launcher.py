@@ -131,7 +131,7 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
                                            x0=[] if event.x0 is None else list(event.x0), at_time=event.t)
             for ns in stack.plants:
                 reply = call_service(executor, node, InjectDamage, service_name(ns, "inject_damage"), request,
-                                     timeout=20.0)
+                                     timeout=60.0)  # a loaded machine takes > 20 s to import and start
                 if not reply.success:
                     raise LaunchError(f"{ns}: damage refused: {reply.message}")
                 _say(progress, f"{ns}: scheduled {reply.message}")
