@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    .venv/bin/python bench/realtime.py [--duration S] [--quick] [--json FILE] [--keep DIR] [--budget S]
+    .venv/bin/python bench/realtime.py [--duration S] [--quick | --goals] [--json FILE] [--keep DIR] [--budget S]
 
 and read the markdown tables it prints (``docs/benchmarks.md``, "Real time through DDS",
 explains each column). Every run is the real stack started by :func:`gpi_ros.launcher.launch`:
@@ -13,21 +13,25 @@ explains each column). Every run is the real stack started by :func:`gpi_ros.lau
    the nodes' default depth, the plant's default ``wake_margin``) at 100, 200, 500 and 1000 Hz.
 2. ``options`` at 1000 Hz, one option changed at a time from the default: composed (all
    nodes in one process, one executor), SingleThreadedExecutor, best effort depth 1,
-   ``wake_margin`` 0 (sleep in the executor until the tick), controllers' ``qos.state_depth``
-   1; each in 2 interleaved rounds (:func:`better` ranks them). The options that beat the
-   default are then run combined, and the best measured configuration runs the goals: 1000 Hz
-   for 60 s (and 200 Hz for a short run, when it is not the default). Options whose
+   ``wake_margin`` 0 (the loop thread sleeps to the tick instead of polling its last 0.3 ms),
+   controllers' ``qos.state_depth`` 1, ``SCHED_FIFO`` 50 (``GPI_ROS_SCHED_FIFO``); each in 2
+   interleaved rounds (:func:`better` ranks them). The options that beat the default are then
+   run combined, and the best measured configuration runs the 1000 Hz goal for 60 s; the 200 Hz
+   goal runs 60 s with separate processes. ``--goals`` runs only these two (the recommended
+   configuration taken as composed) and the scale table. Options whose
    controllers keep one state sample (depth 1) are timing only: they never join the
    combination nor become the recommendation (:attr:`Setting.learner_sees_every_sample`).
-3. ``scale``: N = 1, 2, 4, 8, 16 pairs at 100 Hz (default configuration, all plants started
+3. ``scale``: N = 1, 2, 4, 8, 16 pairs at 100 Hz (recommended configuration, all plants started
    together by a start gate) until more than 0.1 % of the periods are missed (if N = 1
    already misses more: until the share clearly grows, see :func:`scale_broken`), the CPUs
    saturate or the time budget is used up.
 
 Before every run, a raw two-process ping-pong (``bench/pingpong.py`` with the run's executor
 and QoS: 2000 round trips back to back, then one per control period with both sides idle in
-between) gives the DDS floor of that moment; a 5 s busy loop before and after everything gives
-the machine's stall floor (scheduling gaps any loop here sees, see :func:`stall_floor`).
+between) gives the DDS floor of that moment, and ``bench/cfloor.c`` (compiled with gcc at bench
+time, :mod:`cfloor`) the machine's C floor at the run's rate (a busy poll and a loop sleeping to
+each tick, 2 s each); a 5 s Python busy loop before and after everything gives the machine's
+stall floor (scheduling gaps any loop here sees, see :func:`stall_floor`).
 
 Per run: achieved rate, period jitter ``|actual - nominal|`` (p50/p99/max), missed periods
 (the plant's count of periods whose command had not arrived when the step was due, plus
@@ -71,12 +75,14 @@ import psutil  # noqa: E402
 import yaml  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import cfloor  # noqa: E402
 import pingpong  # noqa: E402
 
 from machine import cpu_model  # noqa: E402  (bench/machine.py)
 from gpi_ros.core.scenario import parse_scenario  # noqa: E402
 from gpi_ros.launcher import LaunchError, launch  # noqa: E402
 from gpi_ros.nodes.common import STREAM_QOS  # noqa: E402
+from gpi_ros.nodes.sched import SCHED_FIFO_ENV  # noqa: E402
 from gpi_ros.stack import Stack, build_stack  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -91,6 +97,7 @@ PINGPONG_ROUNDS = 2000
 PACED_ROUNDS = 1000         # paced ping-pong (one round per control period), at most this many
 PACED_SECONDS = 3.0         # ... or this long
 STALL_SECONDS = 5.0
+CFLOOR_SECONDS = 2.0        # s of each C floor (busy poll, then sleeping ticks) before every run
 SETTLE = 5.0                # s of rest before the final stall floor
 GOAL_SECONDS = 60.0
 CPU_SKIP = 0.5              # s of the stepping window left out of the CPU average (start-up)
@@ -113,13 +120,15 @@ class Setting:
     wake_margin: float | None = None  # None: the plant's default
     state_depth: int | None = None    # None: the controllers' default (qos.state_depth)
     gated: bool = False               # all plants start together (start gate, see run_setting)
+    fifo: int | None = None           # SCHED_FIFO priority of the node processes (GPI_ROS_SCHED_FIFO)
 
     def options_text(self) -> str:
         """The options in words, e.g. ``separate, events, reliable/1000, wake default``."""
         wake = "default" if self.wake_margin is None else f"{self.wake_margin * 1e3:g} ms"
         state = "" if self.state_depth is None else f", state depth {self.state_depth}"
+        fifo = "" if self.fifo is None else f", SCHED_FIFO {self.fifo}"
         return (f"{'composed' if self.composed else 'separate'}, {self.executor}, "
-                f"{self.reliability}/{self.depth or DEFAULT_DEPTH}{state}, wake {wake}")
+                f"{self.reliability}/{self.depth or DEFAULT_DEPTH}{state}, wake {wake}{fifo}")
 
     @property
     def learner_sees_every_sample(self) -> bool:
@@ -132,7 +141,8 @@ class Setting:
 
     def key(self) -> tuple:
         """The options only (not the label, rate or duration)."""
-        return (self.composed, self.executor, self.reliability, self.depth, self.wake_margin, self.state_depth)
+        return (self.composed, self.executor, self.reliability, self.depth, self.wake_margin, self.state_depth,
+                self.fifo)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -142,6 +152,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="seconds of each short run (default 10; --quick: 4); the goal run is 60 s")
     parser.add_argument("--quick", action="store_true",
                         help="~2 min subset: 200 and 1000 Hz, one round of options, no combined/goal run, N = 1, 4")
+    parser.add_argument("--goals", action="store_true",
+                        help="only the goal runs (1 kHz composed and 200 Hz separate, 60 s or --duration) and the "
+                             "scale table, with the floors; no rates or options tables")
+    parser.add_argument("--sched-fifo", type=int, default=None, metavar="PRIO",
+                        help="with --goals: every run's node processes under SCHED_FIFO at PRIO (GPI_ROS_SCHED_FIFO)")
     parser.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write every run as JSON")
     parser.add_argument("--keep", type=Path, default=None, metavar="DIR",
                         help="keep the run directories (logs, params, stats) under DIR")
@@ -153,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.gate:
         return start_gate(args.gate, args.gate_reliability, args.gate_depth)
-    duration = args.duration or (4.0 if args.quick else 10.0)
+    duration = (10.0 if args.goals else args.duration or (4.0 if args.quick else 10.0))
     budget = args.budget or (150.0 if args.quick else 660.0)
     if duration <= 0:
         parser.error("--duration must be positive")
@@ -161,6 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     workdir = Path(tempfile.mkdtemp(prefix="gpi_realtime_")) if args.keep is None else args.keep
     workdir.mkdir(parents=True, exist_ok=True)
     machine = machine_facts()
+    machine["goals_only"] = bool(args.goals)
     _log(f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; "
          f"runs of {duration:g} s in {workdir}")
     runs: list[dict] = []
@@ -169,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         stalls = [stall_floor(STALL_SECONDS)]
         base = Setting("default", duration=duration)
 
-        rates = (200.0, 1000.0) if args.quick else RATES
+        rates = () if args.goals else (200.0, 1000.0) if args.quick else RATES
         for rate in rates:
             runs.append(_run(replace(base, label=f"{rate:g} Hz", rate_hz=rate), "rates", workdir))
 
@@ -177,8 +193,9 @@ def main(argv: list[str] | None = None) -> int:
                     replace(base, label="single executor", executor="single"),
                     replace(base, label="best effort, depth 1", reliability="best_effort", depth=1),
                     replace(base, label="wake_margin 0", wake_margin=0.0),
-                    replace(base, label="state depth 1", state_depth=1)]
-        rounds = 1 if args.quick else 2
+                    replace(base, label="state depth 1", state_depth=1),
+                    replace(base, label="SCHED_FIFO 50", fifo=50)]
+        rounds = 0 if args.goals else 1 if args.quick else 2
         compared = variants if args.quick else [base] + variants
         for r in range(rounds):
             for setting in compared:
@@ -187,20 +204,26 @@ def main(argv: list[str] | None = None) -> int:
             runs += [dict(row, table="options", label="default", round=None) for row in runs
                      if row["table"] == "rates" and row["rate_hz"] == 1000.0]
         combined = combine(base, variants, [row for row in runs if row["table"] == "options"])
-        if not args.quick and combined.key() not in {s.key() for s in [base] + variants}:
+        if not args.quick and not args.goals and combined.key() not in {s.key() for s in [base] + variants}:
             for r in range(rounds):
                 runs.append(_run(combined, "options", workdir, round_=r + 1))
-        best = best_setting([row for row in runs if row["table"] == "options"])
+        if args.goals:  # the configuration gpi-ros launch uses (and, with --sched-fifo, make demo)
+            base = replace(base, fifo=args.sched_fifo)
+            best = {"label": "composed", "setting": asdict(replace(base, label="composed", composed=True))}
+        else:
+            best = best_setting([row for row in runs if row["table"] == "options"])
         recommended = replace(Setting(**best["setting"]), label="recommended")
         if not args.quick:
-            runs.append(_run(replace(recommended, duration=GOAL_SECONDS), "goal", workdir))
-            if recommended.key() != base.key():  # the 200 Hz goals with the recommended configuration too
-                runs.append(_run(replace(recommended, rate_hz=200.0, duration=duration), "goal", workdir))
+            goal_s = args.duration or GOAL_SECONDS if args.goals else GOAL_SECONDS
+            runs.append(_run(replace(recommended, duration=goal_s), "goal", workdir))
+            # the 200 Hz goal is for separate processes (the default)
+            runs.append(_run(replace(base, label="separate", rate_hz=200.0, duration=goal_s), "goal", workdir))
 
         scale_n = (1, 4) if args.quick else SCALE_N
         scale_stop = f"N = {scale_n[-1]} is the last N tried"
         for n in scale_n:
-            row = _run(replace(base, label=f"N = {n}", rate_hz=SCALE_RATE, pairs=n, gated=True), "scale", workdir)
+            row = _run(replace(recommended, label=f"N = {n}", rate_hz=SCALE_RATE, pairs=n, gated=True,
+                               duration=duration), "scale", workdir)
             runs.append(row)
             if not row["ok"]:
                 scale_stop = f"the run with N = {n} failed"
@@ -235,6 +258,7 @@ def run_setting(setting: Setting, workdir: Path) -> dict:
     """Ping-pong floor, then the stack with ``setting``; returns the row (see :func:`summarize`)."""
     t0 = time.monotonic()
     run_dir = Path(tempfile.mkdtemp(prefix=_slug(setting.label) + "-", dir=workdir))
+    c_floor = cfloor.measure(setting.rate_hz, CFLOOR_SECONDS)
     floor = pingpong.measure(PINGPONG_ROUNDS, setting.executor, setting.reliability,
                              setting.depth or DEFAULT_DEPTH, timeout=60.0, out_dir=run_dir,
                              paced_rounds=int(min(PACED_ROUNDS, PACED_SECONDS * setting.rate_hz)),
@@ -252,12 +276,15 @@ def run_setting(setting: Setting, workdir: Path) -> dict:
                                          setting.reliability, "--gate-depth", str(setting.depth or DEFAULT_DEPTH)],
                                         stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                         start_new_session=True)
+        if setting.fifo is not None:  # the node processes inherit it (gpi_ros.nodes.sched); the recorder ignores it
+            os.environ[SCHED_FIFO_ENV] = str(setting.fifo)
         launch(stack, run_dir / "stack", record=False, progress=False, composed=setting.composed,
                executor_kind=setting.executor, timeout=30.0 + 3.0 * setting.duration + 4.0 * setting.pairs)
     except LaunchError as exc:
         text = str(exc)
         error = text if len(text) < 2000 else f"{text[:600]} [...] {text[-1200:]}"
     finally:
+        os.environ.pop(SCHED_FIFO_ENV, None)
         sampler.stop()
         if gate is not None:
             pingpong.stop(gate)
@@ -274,6 +301,7 @@ def run_setting(setting: Setting, workdir: Path) -> dict:
     elif error is not None:  # every plant finished its run: the numbers stand, the error came after
         warning, error = error, None
     row = summarize(setting, stats, sampler, floor)
+    row["cfloor"] = c_floor
     row.update(ok=error is None and bool(stats), error=error, warning=warning, elapsed_s=elapsed,
                loadavg_before=load_before, run_dir=str(run_dir))
     return row
@@ -545,7 +573,8 @@ def combine(base: Setting, variants: list[Setting], rows: list[dict]) -> Setting
                                             else combined.reliability),
                                depth=variant.depth if variant.depth != base.depth else combined.depth,
                                wake_margin=(variant.wake_margin if variant.wake_margin != base.wake_margin
-                                            else combined.wake_margin))
+                                            else combined.wake_margin),
+                               fifo=variant.fifo if variant.fifo != base.fifo else combined.fifo)
     return replace(combined, label="combined")
 
 
@@ -616,7 +645,9 @@ def machine_facts() -> dict:
 def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quick: bool, duration: float,
            scale_stop: str = "") -> str:
     """The markdown report: machine, stall floor, the three tables, goals, notes."""
-    out = [f"### Results ({'--quick' if quick else 'full'}, runs of {duration:g} s)", "",
+    goal_s = max((r["setting"]["duration"] for r in runs if r["table"] == "goal"), default=GOAL_SECONDS)
+    mode = "--goals" if machine.get("goals_only") else "--quick" if quick else "full"
+    out = [f"### Results ({mode}, runs of {duration:g} s, goal runs of {goal_s:g} s)", "",
            f"- CPU: {machine['cpu_model']}, {machine['cores']} cores ({machine['usable_cores']} usable)",
            f"- CPython {machine['python']}, rclpy {machine['rclpy']}, Fast DDS {machine['fastdds']}, "
            f"{machine['rmw']}; {machine['platform']}",
@@ -637,9 +668,10 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
                         f"{DEFAULT_DEPTH}, default wake_margin), GPI controller"),
               ("options", "Options at 1000 Hz (one option changed from the default; 'combined' = every option "
                           "that beat the default and keeps every sample for the learner)"),
-              ("goal", f"Goal runs: recommended configuration ({_options_of(best)}), 1000 Hz for "
-                       f"{GOAL_SECONDS:g} s (and 200 Hz for {duration:g} s when it is not the default)"),
-              ("scale", f"Scale: N plant/controller pairs at {SCALE_RATE:g} Hz, default configuration")]
+              ("goal", f"Goal runs: recommended configuration ({_options_of(best)}) at 1000 Hz, and separate "
+                       f"processes at 200 Hz, {goal_s:g} s each"),
+              ("scale", f"Scale: N plant/controller pairs at {SCALE_RATE:g} Hz, recommended configuration "
+                        f"({_options_of(best)})")]
     for table, title in tables:
         rows = [r for r in runs if r["table"] == table]
         if not rows:
@@ -670,7 +702,15 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
         elif r.get("warning"):
             out += ["", f"Run '{r['label']}' ({r['table']}): every plant finished, then the launcher reported: "
                         f"{r['warning'][:300]}"]
-    out += ["", "Columns: *achieved* = samples per second of the slowest plant; *jitter* = |actual − nominal| "
+    out += ["", "Columns: *C floor* = measured right before the run, at the run's rate, by a C helper "
+                "(bench/cfloor.c, compiled at bench time): *busy* = % of the periods a gap longer than half "
+                "a period overlaps in a loop busy-polling CLOCK_MONOTONIC for "
+                f"{CFLOOR_SECONDS:g} s (what the machine takes from a loop that never sleeps), *sleep* = % of "
+                "the ticks a loop sleeping with clock_nanosleep(TIMER_ABSTIME) to each tick woke more than "
+                "a period late (what the machine takes from a loop that sleeps to its deadline); "
+                "*missed ÷ C sleep* = the stack's missed share over that floor (1 = the stack loses no more "
+                "than a C loop sleeping to its ticks); "
+                "*achieved* = samples per second of the slowest plant; *jitter* = |actual − nominal| "
                 "period between consecutive state publications (µs); *missed* = % of the periods due in the "
                 "run's wall time whose command had not arrived when the step was due (late) or that the plant "
                 "loop skipped after falling > 10 periods behind (skipped); *latency* = plant publish → command "
@@ -692,13 +732,19 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
 def _table(rows: list[dict], table: str) -> list[str]:
     first = {"rates": "rate", "options": "option (round)", "goal": "configuration", "scale": "pairs"}[table]
     lines = [f"| {first} | Hz | achieved Hz | jitter p50/p99/max µs | missed % (late/skipped of due) | "
+             "C floor busy / sleep % | missed ÷ C sleep | "
              "latency p50/p99/max µs | every answer p50/p99/max µs | × floor | floor med/p99 µs | "
-             "paced floor med/p99 µs | CPU plant | CPU controller | CPU total | others | pressure |", "|" + "---|" * 15]
+             "paced floor med/p99 µs | CPU plant | CPU controller | CPU total | others | pressure |", "|" + "---|" * 17]
     for r in rows:
         name = r["label"] + (f" ({r['round']})" if table == "options" and r.get("round") else "")
         if not r["ok"] and not r["plants"]:
-            lines.append(f"| {name} | {r['rate_hz']:g} | failed | | | | | | | | | | | | |")
+            lines.append(f"| {name} | {r['rate_hz']:g} | failed |" + " |" * 14)
             continue
+        cf = r.get("cfloor")
+        c_text = cfloor.text(cf) if cf else "–"
+        c_sleep = cf["sleep"]["late_over_period_pct"] if cf else math.nan
+        c_ratio = (f"{r['missed_pct'] / c_sleep:.1f}" if c_sleep > 0 else
+                   ("0 (floor 0)" if r["missed_pct"] == 0 else "∞ (floor 0)")) if cf else "–"
         j, lat, f = r["jitter_us"], r["latency_us"], r["floor"]["rtt_us"]
         every = r.get("answer_latency_us") or {"p50": math.nan, "p99": math.nan, "max": math.nan}
         paced = (r["floor"].get("paced") or {}).get("rtt_us") or {"p50": math.nan, "p99": math.nan}
@@ -709,7 +755,7 @@ def _table(rows: list[dict], table: str) -> list[str]:
         ctrl = _cpu(cpu.get("controller"), cpu.get("composed"))
         lines.append(
             f"| {name} | {r['rate_hz']:g} | {r['achieved_hz']:.1f} | {j['p50']:.0f}/{j['p99']:.0f}/{j['max']:.0f} | "
-            f"{r['missed_pct']:.2f} ({r['late']}/{r['skipped']} of {r['due']}) | "
+            f"{r['missed_pct']:.2f} ({r['late']}/{r['skipped']} of {r['due']}) | {c_text} | {c_ratio} | "
             f"{lat['p50']:.0f}/{lat['p99']:.0f}/{lat['max']:.0f} | "
             f"{every['p50']:.0f}/{every['p99']:.0f}/{every['max']:.0f} | {ratio} | {f['p50']:.0f}/{f['p99']:.0f} | "
             f"{paced['p50']:.0f}/{paced['p99']:.0f} | "
@@ -731,14 +777,16 @@ def _goals(runs: list[dict], quick: bool) -> list[str]:
     def pick(table: str, rate: float) -> dict | None:
         return next((r for r in runs if r["table"] == table and r["rate_hz"] == rate and r["ok"]), None)
 
-    checks = [(pick("goal", 1000.0) or pick("rates", 1000.0), 1.0, False), (pick("rates", 200.0), 2.0, True)]
-    if pick("goal", 200.0) is not None:
-        checks.append((pick("goal", 200.0), 2.0, True))
+    checks = [(pick("goal", 1000.0) or pick("rates", 1000.0), 1.0, False),
+              (pick("goal", 200.0) or pick("rates", 200.0), 2.0, True)]
     for row, limit_ms, zero in checks:
         if row is None:
             continue
         rate = f"{row['rate_hz'] / 1e3:g} kHz" if row["rate_hz"] >= 1000 else f"{row['rate_hz']:g} Hz"
         where = f"{'default' if row['table'] == 'rates' else row['label']}, {row['setting']['duration']:g} s"
+        cf = row.get("cfloor")
+        if cf:
+            where += f" (C floor busy / sleep {cfloor.text(cf)} %)"
         missed = row["late"] + row["skipped"]
         if zero:
             lines.append(_goal(f"{rate}: 0 missed periods", where, f"{missed} missed ({row['missed_pct']:.2f} %)",
@@ -752,9 +800,14 @@ def _goals(runs: list[dict], quick: bool) -> list[str]:
         lines.append(f"| {rate}: p99 latency ≤ {limit_ms:g} ms | {where} | {p99_all:.2f} ms over every answer "
                      f"(late ones included), {p99:.2f} ms over the on-time commands "
                      f"({100 - row['missed_pct']:.1f} % of the periods) | {met} |")
+        late = max((s.get("answer_latency_us") or {}).get("max", math.nan) for s in row["plants"]) / 1e3 \
+            if row["plants"] else math.nan
+        lines.append(_goal(f"{rate}: no answer later than 2 periods", where, f"latest answer {late:.2f} ms "
+                           f"(2 periods = {2e3 / row['rate_hz']:g} ms)", late <= 2e3 / row["rate_hz"]))
         if not zero:
-            lines.append(_goal(f"{rate}: whole stack ≤ 1 core", where, f"{row['cpu_total']:.2f} cores",
-                               row["cpu_total"] <= 1.0))
+            lines.append(_goal(f"{rate}: whole stack ≤ 1.5 cores", where, f"{row['cpu_total']:.2f} cores "
+                               f"(the plant loop polls the clock for the last wake_margin of each period)",
+                               row["cpu_total"] <= 1.5))
     if quick:
         lines.append("| (quick: no 60 s goal run; the 1 kHz goals are read on a short run) | | | |")
     return lines

@@ -7,6 +7,7 @@ arrays and objects and back.
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 from typing import Any, Callable, Sequence
@@ -23,6 +24,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from gpi_ros.core.errors import ConfigError
 from gpi_ros.nodes.executors import EXECUTORS, ResilientSpinner, make_executor  # noqa: F401 (re-exported)
+from gpi_ros.nodes.sched import apply_from_environment as apply_sched_fifo
 from gpi_ros.process import local_ros_defaults
 from gpi_ros.core.scenario import build_plant, weight_matrix
 from gpi_ros.core.validation import check_pd, check_psd
@@ -198,6 +200,7 @@ def serve(make_nodes: Callable[[], list[Node]], executor_kind: str, init_args: S
     and gives exit code 2.
     """
     local_ros_defaults()  # loopback discovery, the project's Fast DDS profile
+    apply_sched_fifo()  # opt-in (GPI_ROS_SCHED_FIFO), before the DDS threads exist so that they inherit it
     rclpy.init(args=init_args)
     nodes: list[Node] = []
     try:
@@ -209,6 +212,8 @@ def serve(make_nodes: Callable[[], list[Node]], executor_kind: str, init_args: S
         if loops:
             type(loops[0]).run_group(executor, loops)
         else:
+            gc.collect()
+            gc.freeze()  # the start-up objects: a full collection no longer walks them (ms -> µs)
             spin_once = ResilientSpinner(executor, nodes[0].get_logger() if nodes else None)
             while rclpy.ok():
                 spin_once(0.1)
