@@ -91,14 +91,24 @@ $(VENV)/.interfaces: $(VENV)/.deps $(IFACE_FILES)
 	touch $@
 
 # 3. gpi_ros itself, editable. --use-pep517: see requirements-build.txt (setuptools).
-#    Editable wheels skip setup.py's data_files, so the share/ entries that colcon would
-#    install are linked into the venv by hand (like colcon build --symlink-install).
-$(VENV)/.package: $(VENV)/.deps setup.py setup.cfg package.xml
+#    Editable wheels skip setup.py's data_files and put the console scripts in .venv/bin, so the
+#    venv is made an install space by hand, as colcon build --symlink-install would: real
+#    share/gpi_ros directories with one link per file (ros2 launch walks share/ with os.walk,
+#    which does not enter linked directories) and lib/gpi_ros/<executable> links to the
+#    console scripts (where ros2 run and ros2 pkg executables look).
+SHARE_FILES := package.xml $(wildcard config/*.yaml config/*.xml launch/*.launch.py)
+
+$(VENV)/.package: $(VENV)/.deps setup.py setup.cfg $(SHARE_FILES)
 	$(VPY) -m pip install $(PIP_FLAGS) --no-deps --no-build-isolation --use-pep517 -e .
-	mkdir -p $(VENV)/share/ament_index/resource_index/packages $(VENV)/share/gpi_ros
+	mkdir -p $(VENV)/share/ament_index/resource_index/packages
 	cp resource/gpi_ros $(VENV)/share/ament_index/resource_index/packages/gpi_ros
-	ln -sfn $(CURDIR)/package.xml $(VENV)/share/gpi_ros/package.xml
-	for d in config launch; do [ ! -d $$d ] || ln -sfn $(CURDIR)/$$d $(VENV)/share/gpi_ros/$$d; done
+	rm -rf $(VENV)/share/gpi_ros $(VENV)/lib/gpi_ros
+	for f in $(SHARE_FILES); do mkdir -p $(VENV)/share/gpi_ros/$$(dirname $$f); \
+	  ln -s $(CURDIR)/$$f $(VENV)/share/gpi_ros/$$f; done
+	mkdir -p $(VENV)/lib/gpi_ros
+	for exe in $$($(VPY) -c 'from importlib.metadata import distribution as d; \
+	  print(*(e.name for e in d("gpi_ros").entry_points if e.group == "console_scripts"))'); do \
+	  ln -s ../../bin/$$exe $(VENV)/lib/gpi_ros/$$exe; done
 	touch $@
 
 test: bootstrap

@@ -18,6 +18,9 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        # setup.cfg puts the console scripts in lib/gpi_ros (ros2 run); this one also goes on PATH
+        # (colcon's setup.bash adds <prefix>/bin), as the README calls gpi-ros directly
+        ("bin", ["scripts/gpi-ros"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -29,10 +32,11 @@ setup(
     entry_points={
         "console_scripts": [
             "gpi-ros = gpi_ros.cli:main",
-            "plant_sim = plant_sim.plant_node:main",
-            "gpi_controller = gpi_ros.nodes.gpi_controller:main",
-            "lqr_controller = gpi_ros.nodes.lqr_controller:main",
-            "recorder = gpi_ros.nodes.recorder:main",
+            "plant_sim = gpi_ros.entry_points:plant_sim",
+            "gpi_controller = gpi_ros.entry_points:gpi_controller",
+            "lqr_controller = gpi_ros.entry_points:lqr_controller",
+            "recorder = gpi_ros.entry_points:recorder",
+            "composed = gpi_ros.entry_points:composed",
         ],
     },
 )

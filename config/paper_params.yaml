@@ -20,7 +20,7 @@
     plant.masses: [1.0, 1.0]
     plant.springs: [1.0, 1.0, 30.0]
     plant.actuated: [2]
-/gpi/gpi:
+/gpi/gpi_controller:
   ros__parameters:
     name: gpi
     model.n: 4
@@ -54,7 +54,7 @@
     plant.masses: [1.0, 1.0]
     plant.springs: [1.0, 1.0, 30.0]
     plant.actuated: [2]
-/lqr/lqr:
+/lqr/lqr_controller:
   ros__parameters:
     name: lqr
     cost.q: [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0,

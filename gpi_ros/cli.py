@@ -112,6 +112,32 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_schedule(args: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from gpi_ros.core.scenario import load_scenario
+    from gpi_ros.launcher import schedule_events
+    from gpi_ros.process import local_ros_defaults
+
+    scenario = load_scenario(args.scenario)
+    local_ros_defaults()
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("gpi_ros_schedule", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        answers = schedule_events(executor, node, scenario, [ns if ns.startswith("/") else "/" + ns
+                                                             for ns in args.ns], progress=False, timeout=args.timeout)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    print("\n".join(answers) if answers else f"{args.scenario}: no events to schedule")
+    return 0
+
+
 def _service_call(args: argparse.Namespace, srv_type, service: str, request) -> int:
     from gpi_ros.services import ServiceUnavailable, one_shot_call, service_name
 
@@ -239,6 +265,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_service_options(reset)
     reset.set_defaults(func=_cmd_reset)
 
+    schedule = sub.add_parser("schedule", help="schedule a scenario's events (damage) on running plants "
+                              "through their inject_damage service (what gpi-ros launch and paper.launch.py do)")
+    schedule.add_argument("scenario", help="scenario YAML whose events to schedule")
+    schedule.add_argument("--ns", action="append", required=True, help="plant namespace (repeatable)")
+    schedule.add_argument("--timeout", type=float, default=20.0, help="seconds to wait for each plant's service")
+    schedule.set_defaults(func=_cmd_schedule)
+
     # listed for --help; main() hands their arguments to the modules before parsing
     sub.add_parser("record", help="record topics into a rosbag2 (MCAP) folder (gpi-ros record --help)")
     sub.add_parser("analyze", help="figures and summary from one or more bags (gpi-ros analyze --help)")
@@ -250,12 +283,14 @@ PASS_THROUGH = {"record": "gpi_ros.nodes.recorder", "analyze": "gpi_ros.analysis
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``gpi-ros`` console script."""
+    from gpi_ros.ros_args import without_ros_args
+
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in PASS_THROUGH:  # these parse their own options (argparse REMAINDER cannot)
         import importlib
 
         return int(importlib.import_module(PASS_THROUGH[argv[0]]).main(argv[1:]) or 0)
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(argv if argv and argv[0] == "run" else without_ros_args(argv))
     try:
         return int(args.func(args) or 0)
     except GpiRosError as exc:

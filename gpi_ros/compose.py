@@ -10,15 +10,17 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 import importlib
 
 import yaml
 
-from gpi_ros.nodes.common import serve
+from gpi_ros.nodes.common import serve, warn_unused_parameter_files
 from gpi_ros.nodes.executors import EXECUTORS
 from gpi_ros.process import local_ros_defaults
+from gpi_ros.ros_args import without_ros_args
 
 NODE_CLASSES = {
     "plant_sim": ("plant_sim.plant_node", "PlantSimNode"),
@@ -33,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="gpi_ros.compose", description=__doc__.splitlines()[0])
     parser.add_argument("stack", help="stack file written by gpi-ros launch --composed")
     parser.add_argument("--executor", choices=EXECUTORS, default=os.environ.get("GPI_ROS_EXECUTOR", "events"))
-    args = parser.parse_args(argv)
+    args = parser.parse_args(without_ros_args(sys.argv[1:] if argv is None else argv))
     spec = yaml.safe_load(Path(args.stack).read_text())
 
     def make_nodes() -> list:
@@ -41,7 +43,9 @@ def main(argv: list[str] | None = None) -> int:
         for entry in spec["nodes"]:
             module, cls = NODE_CLASSES[entry["executable"]]
             node_class = getattr(importlib.import_module(module), cls)
-            nodes.append(node_class(cli_args=["--ros-args", *entry["ros_args"]]))
+            cli_args = ["--ros-args", *entry["ros_args"]]
+            nodes.append(node_class(cli_args=cli_args))
+            warn_unused_parameter_files(nodes[-1], cli_args)
         return nodes
 
     return serve(make_nodes, args.executor)

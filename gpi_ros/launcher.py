@@ -27,6 +27,7 @@ from gpi_ros.core.errors import GpiRosError
 from gpi_ros.nodes.common import from_time
 from gpi_ros.process import ProcessGroup, local_ros_defaults
 from gpi_ros.services import call_service, service_name
+from gpi_ros.core.scenario import Scenario
 from gpi_ros.stack import Stack
 from rosgraph_msgs.msg import Clock
 from gpi_ros_interfaces.srv import InjectDamage
@@ -85,10 +86,7 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
             group.start_node("recorder", "recorder", args=recorder_arguments(stack, bag))
         plants = []
         if composed:
-            manifest = run_dir / "stack.yaml"
-            manifest.write_text(yaml.safe_dump({"nodes": [{"executable": spec.executable,
-                                                           "ros_args": spec.ros_args(params)}
-                                                          for spec in stack.nodes]}))
+            manifest = write_manifest(stack, params, run_dir / "stack.yaml")
             plants.append(group.start("composed", [sys.executable, "-m", "gpi_ros.compose", str(manifest)]))
         else:
             for spec in stack.nodes:  # controllers first, so the plants find them
@@ -97,16 +95,7 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
             for spec in stack.nodes:
                 if spec.executable == "plant_sim":
                     plants.append(group.start_node(spec.label, spec.executable, spec.ros_args(params)))
-        for event in stack.scenario.events:
-            request = InjectDamage.Request(names=list(event.set), values=list(event.set.values()),
-                                           reset_state=event.reset_state,
-                                           x0=[] if event.x0 is None else list(event.x0), at_time=event.t)
-            for ns in stack.plants:
-                reply = call_service(executor, node, InjectDamage, service_name(ns, "inject_damage"), request,
-                                     timeout=20.0)
-                if not reply.success:
-                    raise LaunchError(f"{ns}: damage refused: {reply.message}")
-                _say(progress, f"{ns}: scheduled {reply.message}")
+        schedule_events(executor, node, stack.scenario, stack.plants, progress)
         deadline = start + timeout
         next_print = 0.0
         while any(p.running() for p in plants):
@@ -137,6 +126,39 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
     if failed:
         raise LaunchError(f"nodes exited with errors {failed}\n{group.logs()[-6000:]}")
     return LaunchResult(run_dir, bag, wall, codes)
+
+
+def write_manifest(stack: Stack, params: Path, path: Path) -> Path:
+    """The stack file of :mod:`gpi_ros.compose` (every node's executable and ``--ros-args``)."""
+    path.write_text(yaml.safe_dump({"nodes": [{"executable": spec.executable, "ros_args": spec.ros_args(params)}
+                                              for spec in stack.nodes]}))
+    return path
+
+
+def schedule_events(executor, node, scenario: Scenario, plants: list[str], progress: bool = True,
+                    timeout: float = 20.0) -> list[str]:
+    """Schedule every event of ``scenario`` on every plant namespace of ``plants`` through its
+    ``inject_damage`` service (``at_time`` = the event time); returns the plants' answers.
+
+    Raises :class:`LaunchError` when a plant refuses or would apply an event later than its
+    time (the run is then already past it: the result would not be the scenario's).
+    """
+    answers = []
+    for event in scenario.events:
+        request = InjectDamage.Request(names=list(event.set), values=list(event.set.values()),
+                                       reset_state=event.reset_state,
+                                       x0=[] if event.x0 is None else list(event.x0), at_time=event.t)
+        for ns in plants:
+            reply = call_service(executor, node, InjectDamage, service_name(ns, "inject_damage"), request,
+                                 timeout=timeout)
+            if not reply.success:
+                raise LaunchError(f"{ns}: damage refused: {reply.message}")
+            if reply.effective_time > event.t + 0.5 / scenario.rate_hz:
+                raise LaunchError(f"{ns}: the event at t = {event.t:g} s was scheduled too late "
+                                  f"({reply.message})")
+            answers.append(f"{ns}: scheduled {reply.message}")
+            _say(progress, answers[-1])
+    return answers
 
 
 def recorder_arguments(stack: Stack, bag: Path) -> list[str]:

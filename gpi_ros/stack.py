@@ -5,9 +5,14 @@ Layouts
 ``side_by_side``
     One plant per controller, each pair in its own namespace ``/<controller>``: the
     paper's comparison (GPI and LQR on identical plants, damaged at the same time).
+    Every node has its executable's default name (``/gpi/plant_sim``, ``/gpi/gpi_controller``),
+    so the parameter file applies to ``ros2 run gpi_ros gpi_controller --ros-args -r
+    __ns:=/gpi --params-file ...`` as it is.
 ``shared``
     One plant in ``/<namespace>`` driven by any of the controllers, selected live with
-    the ``select_controller`` service (the others keep running on the same states).
+    the ``select_controller`` service (the others keep running on the same states). Two
+    controllers share the namespace, so each node is named after its controller
+    (``/plant/gpi``: ``ros2 run`` needs ``-r __node:=gpi``).
 
 The parameters written here are the same values the offline runner uses, so a
 lockstep ROS run reproduces ``gpi-ros sim`` on the same scenario.
@@ -163,7 +168,7 @@ def build_stack(scenario: Scenario, layout: str = "side_by_side", clock_mode: st
         for spec in specs:
             ns = "/" + spec.name
             nodes.append(_plant_node(scenario, ns, spec.name, [spec.name], clock_mode, 1 + extra_subscribers))
-            nodes.append(_controller_node(scenario, spec, ns))
+            nodes.append(_controller_node(scenario, spec, ns, default_name=True))
             plants.append(ns)
             where[spec.name] = ns
     else:
@@ -229,7 +234,16 @@ def _plant_node(scenario: Scenario, ns: str, selected: str, known: list[str], cl
     return NodeSpec("plant_sim", ns, "plant_sim", params)
 
 
-def _controller_node(scenario: Scenario, spec, ns: str) -> NodeSpec:
+def _controller_node(scenario: Scenario, spec, ns: str, default_name: bool = False) -> NodeSpec:
+    """The controller node of ``spec``, named after the controller or (``default_name``) as its
+    executable names itself."""
+    node = _controller_spec(scenario, spec, ns)
+    if default_name:
+        node.node_name = node.executable
+    return node
+
+
+def _controller_spec(scenario: Scenario, spec, ns: str) -> NodeSpec:
     opts = spec.options
     n, m = scenario.plant.n, scenario.plant.m
     if spec.type == "gpi":

@@ -1,37 +1,107 @@
-"""ros2 launch gpi_ros paper.launch.py [clock_mode:=realtime|lockstep]
+"""ros2 launch gpi_ros paper.launch.py [clock_mode:=realtime|lockstep] [record:=true] [layout:=composed|separate]
+[scenario:=FILE] [controllers:=gpi,lqr] [out:=DIR]
 
-The paper experiment on a full ROS 2 install: GPI and LQR side by side, each driving its own
-plant (namespaces /gpi and /lqr), with the parameters of config/paper_params.yaml (generated
-from config/paper.yaml). The damage (k3 -> 0.3 N/m with a state reset at t = 30 s of simulation
-time) is scheduled on both plants through their inject_damage service, as `gpi-ros launch` does.
-Record with: ros2 bag record -s mcap /gpi/state /gpi/command /gpi/gpi_status /gpi/plant_params \
-/lqr/state /lqr/command /lqr/plant_params
+The paper experiment on a full ROS 2 install, as `gpi-ros launch` runs it: GPI and LQR side by
+side, each driving its own plant (namespaces /gpi and /lqr). The node parameters are generated
+from the scenario (default: the package's config/paper.yaml) into `<out>/params.yaml`, the same
+values config/paper_params.yaml holds for `ros2 run`. The scenario's events (k3 -> 0.3 N/m with a
+state reset at t = 30 s of simulation time) are scheduled on every plant through its
+inject_damage service (`gpi-ros schedule`). The launch ends by itself, exit code 0, when every
+plant has run its duration.
+
+- `layout:=composed` (default): every node in one process on one executor (executable
+  `composed`, gpi_ros/compose.py), the layout that holds 1 kHz in real time (docs/benchmarks.md);
+  `separate`: one process per node.
+- `record:=true`: the project's recorder writes `<out>/bag` (rosbag2, MCAP); the plants count it
+  among the subscribers they wait for, so a lockstep recording is complete from sample 0.
+  Then: `gpi-ros analyze <out>/bag --out <out>/analysis`.
 """
 
 import os
+import time
+from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, ExecuteProcess, TimerAction
+from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-DAMAGE = ("{names: [k3], values: [0.3], reset_state: true, at_time: 30.0}")
+from gpi_ros.core.scenario import load_scenario
+from gpi_ros.launcher import recorder_arguments, write_manifest
+from gpi_ros.stack import build_stack
+
+ARGUMENTS = {
+    "clock_mode": ("realtime", "realtime (wall-clock, 1 kHz) or lockstep (deterministic, as fast as possible)"),
+    "record": ("false", "true: record every plant's topics with the project's recorder into <out>/bag"),
+    "layout": ("composed", "composed (all nodes in one process: holds real time) or separate (a process per node)"),
+    "scenario": ("", "scenario YAML (default: config/paper.yaml of the package)"),
+    "controllers": ("gpi,lqr", "controllers of the scenario, side by side"),
+    "out": ("", "run directory for params.yaml, stack.yaml and bag/ (default: runs/<scenario>-<time>)"),
+}
 
 
 def generate_launch_description() -> LaunchDescription:
-    params = os.path.join(get_package_share_directory("gpi_ros"), "config", "paper_params.yaml")
-    clock_mode = LaunchConfiguration("clock_mode")
-    actions = [DeclareLaunchArgument("clock_mode", default_value="realtime",
-                                     description="realtime (wall-clock) or lockstep (deterministic)")]
-    for name, executable in (("gpi", "gpi_controller"), ("lqr", "lqr_controller")):
-        ns = "/" + name
-        actions.append(Node(package="gpi_ros", executable=executable, name=name, namespace=ns,
-                            parameters=[params], output="screen"))
-        actions.append(Node(package="gpi_ros", executable="plant_sim", name="plant_sim", namespace=ns,
-                            parameters=[params, {"clock_mode": clock_mode}],
-                            remappings=[("/clock", f"{ns}/clock")], output="screen"))
-        actions.append(TimerAction(period=2.0, actions=[ExecuteProcess(
-            cmd=["ros2", "service", "call", f"{ns}/inject_damage", "gpi_ros_interfaces/srv/InjectDamage", DAMAGE],
-            output="screen")]))
-    return LaunchDescription(actions)
+    declared = [DeclareLaunchArgument(name, default_value=default, description=text)
+                for name, (default, text) in ARGUMENTS.items()]
+    return LaunchDescription(declared + [OpaqueFunction(function=_run)])
+
+
+def _run(context):
+    arg = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    share = get_package_share_directory("gpi_ros")
+    scenario_file = arg["scenario"] or os.path.join(share, "config", "paper.yaml")
+    record = arg["record"].lower() in ("true", "1", "yes")
+    if arg["layout"] not in ("composed", "separate"):
+        raise ValueError(f"layout: expected composed or separate, got {arg['layout']!r}")
+    scenario = load_scenario(scenario_file)
+    stack = build_stack(scenario, clock_mode=arg["clock_mode"], controllers=arg["controllers"].split(","),
+                        extra_subscribers=1 if record else 0)
+    run_dir = Path(arg["out"] or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}").absolute()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    params = stack.write_params(run_dir / "params.yaml")
+    actions = [LogInfo(msg=f"gpi_ros: {scenario.name}, {', '.join(stack.controllers)} side by side, "
+                           f"{stack.clock_mode}, {arg['layout']}; parameters {params}")]
+    if record:
+        bag = run_dir / "bag"
+        if bag.exists():
+            raise FileExistsError(f"{bag} exists already: give another out:=DIR")
+        actions.append(Node(package="gpi_ros", executable="recorder", output="screen",
+                            arguments=recorder_arguments(stack, bag)))
+        actions.append(LogInfo(msg=f"gpi_ros: recording into {bag}"))
+    if arg["layout"] == "composed":
+        plants = [Node(package="gpi_ros", executable="composed", output="screen",
+                       arguments=[str(write_manifest(stack, params, run_dir / "stack.yaml"))])]
+        actions += plants
+    else:
+        plants = []
+        for spec in stack.nodes:
+            node = Node(package="gpi_ros", executable=spec.executable, name=spec.node_name,
+                        namespace=spec.namespace, parameters=[str(params)], remappings=spec.remaps, output="screen")
+            actions.append(node)
+            if spec.executable == "plant_sim":
+                plants.append(node)
+    if scenario.events:
+        schedule = Node(package="gpi_ros", executable="gpi-ros", output="screen",
+                        arguments=["schedule", scenario_file] + [a for ns in stack.plants for a in ("--ns", ns)])
+        actions += [schedule, RegisterEventHandler(OnProcessExit(target_action=schedule, on_exit=_on_schedule_exit))]
+    finished = set()
+
+    def on_plant_exit(event, _context):
+        finished.add(id(event.action))
+        if len(finished) == len(plants):  # every plant ran its duration (or failed): end the launch
+            return [LogInfo(msg="gpi_ros: the run is over"), EmitEvent(event=Shutdown(reason="run finished"))]
+        return None
+
+    actions += [RegisterEventHandler(OnProcessExit(target_action=plant, on_exit=on_plant_exit)) for plant in plants]
+    return actions
+
+
+def _on_schedule_exit(event, _context):
+    """A run without its scheduled damage is not the experiment: stop it."""
+    if event.returncode != 0:
+        return [LogInfo(msg="gpi_ros: scheduling the scenario's events failed: stopping"),
+                EmitEvent(event=Shutdown(reason="events not scheduled"))]
+    return None

@@ -23,6 +23,7 @@ import json
 import math
 import resource
 import time
+from typing import Callable
 
 import numpy as np
 import rclpy
@@ -206,9 +207,9 @@ class PlantSimNode(Node):
         self.progress_pub.publish(msg)
 
     @staticmethod
-    def run_group(executor, plants: list["PlantSimNode"]) -> None:
+    def run_group(executor, plants: list["PlantSimNode"], running: Callable[[], bool] = rclpy.ok) -> None:
         """The loop of one or more plants sharing an executor (see :func:`run_plants`)."""
-        run_plants(executor, plants)
+        run_plants(executor, plants, running)
 
     def _on_lockstep_watchdog(self) -> None:
         """Lockstep: step without the command once ``lockstep_timeout`` s have passed since the last sample."""
@@ -356,7 +357,7 @@ class PlantSimNode(Node):
         return accepted()
 
 
-def run_plants(executor, plants: list[PlantSimNode]) -> None:
+def run_plants(executor, plants: list[PlantSimNode], running: Callable[[], bool] = rclpy.ok) -> None:
     """The plants' loop: fixed-rate stepping (realtime) or stepping on commands (lockstep).
 
     Several plants may share one executor (composition): they step at the same ticks. First
@@ -366,10 +367,11 @@ def run_plants(executor, plants: list[PlantSimNode]) -> None:
     ticks the executor handles commands and service calls (it sleeps in the executor until
     ``wake_margin`` before the tick, then polls, because the executor's wake-up overshoots).
     A tick more than 10 periods late is not caught up: the schedule restarts from now
-    (counted in ``overruns``). The loop ends when every plant is done (``exit_when_done``).
+    (counted in ``overruns``). The loop ends when every plant is done (``exit_when_done``) or
+    ``running()`` turns false (shutdown, a stop signal).
     """
     spin_once = ResilientSpinner(executor, plants[0].get_logger())
-    while rclpy.ok() and not all(p._ready() for p in plants):
+    while running() and not all(p._ready() for p in plants):
         spin_once(0.01)
     modes = {p.mode for p in plants}
     if len(modes) > 1 or (len({p.sim.dt for p in plants}) > 1 and "realtime" in modes):
@@ -383,14 +385,14 @@ def run_plants(executor, plants: list[PlantSimNode]) -> None:
     def linger() -> None:  # let the subscribers take what is still in flight before the writers go
         start = time.monotonic()
         end = start + max(p.exit_linger for p in plants)
-        while rclpy.ok() and time.monotonic() < end:
+        while running() and time.monotonic() < end:
             spin_once(0.01)  # at least LINGER_MIN_S (the nodes composed with the plants answer too),
             if time.monotonic() - start >= min(LINGER_MIN_S, end - start) and \
                     all(p.state_pub.wait_for_all_acked(NO_WAIT) for p in plants):  # then until acknowledged
                 return
 
     if plants[0].mode == "lockstep":
-        while rclpy.ok() and not done():
+        while running() and not done():
             spin_once(0.002)
             for plant in plants:
                 plant._on_lockstep_watchdog()
@@ -399,7 +401,7 @@ def run_plants(executor, plants: list[PlantSimNode]) -> None:
     dt = plants[0].sim.dt
     margin = min(plants[0].wake_margin, 0.5 * dt)
     next_tick = time.monotonic() + dt
-    while rclpy.ok() and not done():
+    while running() and not done():
         remaining = next_tick - time.monotonic()
         if remaining > margin:
             spin_once(remaining - margin)

@@ -19,10 +19,13 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from gpi_ros.core.errors import ConfigError
 from gpi_ros.nodes.executors import EXECUTORS, ResilientSpinner, make_executor  # noqa: F401 (re-exported)
+from gpi_ros.signals import stop_request
+from gpi_ros.ros_args import params_file_arguments, unused_file_warnings
 from gpi_ros.process import local_ros_defaults
 from gpi_ros.core.scenario import build_plant, weight_matrix
 from gpi_ros.core.validation import check_pd, check_psd
@@ -192,25 +195,35 @@ def from_time(msg_time) -> float:
 def serve(make_nodes: Callable[[], list[Node]], executor_kind: str, init_args: Sequence[str] | None = None) -> int:
     """``rclpy.init``, build the nodes, spin them on one executor until shutdown; 0 on a clean exit.
 
-    Nodes with a ``run_group(executor, nodes)`` static method (the plants' fixed-rate loop)
-    drive the executor themselves; others are spun with ``spin_once`` until shutdown. Ctrl-C and
-    SIGTERM end it cleanly; a node that cannot start because of a bad parameter prints the error
-    and gives exit code 2.
+    Nodes with a ``run_group(executor, nodes, running)`` static method (the plants' fixed-rate
+    loop) drive the executor themselves; others are spun with ``spin_once`` until shutdown.
+    SIGINT and SIGTERM, any number of them at any moment once this function runs, end it
+    cleanly with exit code 0 (:func:`gpi_ros.signals.stop_request`: rclpy's handlers are not installed, so
+    no ``KeyboardInterrupt`` is raised inside a callback). A node that cannot start because
+    of a bad parameter prints the error and gives exit code 2. Every node warns about the
+    ``--params-file`` files of ``init_args`` that set nothing for it
+    (:func:`warn_unused_parameter_files`).
     """
+    stop = stop_request()
     local_ros_defaults()  # loopback discovery, the project's Fast DDS profile
-    rclpy.init(args=init_args)
+    rclpy.init(args=init_args, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Node] = []
+
+    def running() -> bool:
+        return rclpy.ok() and not stop.signals
+
     try:
         executor = make_executor(executor_kind)
         nodes = make_nodes()
         for node in nodes:
+            warn_unused_parameter_files(node, init_args or ())
             executor.add_node(node)
         loops = [node for node in nodes if hasattr(node, "run_group")]
         if loops:
-            type(loops[0]).run_group(executor, loops)
+            type(loops[0]).run_group(executor, loops, running)
         else:
             spin_once = ResilientSpinner(executor, nodes[0].get_logger() if nodes else None)
-            while rclpy.ok():
+            while running():
                 spin_once(0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -222,6 +235,20 @@ def serve(make_nodes: Callable[[], list[Node]], executor_kind: str, init_args: S
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def warn_unused_parameter_files(node: Node, args: Sequence[str]) -> list[str]:
+    """Log a warning for every ``--params-file`` of ``args`` that sets nothing for ``node`` (it then
+    runs with its defaults) or sets parameters it does not declare; returns the warnings."""
+    files = params_file_arguments(args)
+    if not files:
+        return []
+    fqn = node.get_fully_qualified_name()
+    declared = [name for name in node._parameters]  # rclpy keeps the declared parameters there
+    warnings = unused_file_warnings(files, fqn, declared)
+    for text in warnings:
+        node.get_logger().warning(text)
+    return warnings
 
 
 def spin(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:

@@ -48,3 +48,4 @@ class ResilientSpinner:
             if self.logger is not None and now - self._reported > 1.0:
                 self._reported = now
                 self.logger.warning(f"executor dropped an event ({self.errors} so far): {exc}")
+

@@ -47,7 +47,6 @@ import importlib
 import json
 import math
 import os
-import signal
 import sys
 import time
 from pathlib import Path
@@ -62,6 +61,7 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.utilities import remove_ros_args
 
 from gpi_ros.nodes.executors import EXECUTORS, make_executor
+from gpi_ros.signals import stop_request
 from gpi_ros.bag import BagError, BagWriter, qos_record
 from gpi_ros.process import local_ros_defaults
 
@@ -290,26 +290,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class StopRequest:
-    """SIGINT/SIGTERM handler: the first signal asks for a stop (the queues are drained first), a second one
-    for an immediate one. ``time_ns`` is the wall-clock time the first signal was handled."""
-
-    def __init__(self) -> None:
-        self.signals = 0
-        self.time_ns = 0
-
-    def __call__(self, signum, frame) -> None:
-        self.signals += 1
-        self.time_ns = self.time_ns or time.time_ns()
-
-    def install(self) -> None:
-        """Handle SIGINT and SIGTERM in Python (rclpy's own handlers are not installed)."""
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """``recorder`` / ``ros2 run gpi_ros recorder``; returns the exit code."""
+    stop = stop_request()  # first: a signal at any later moment ends the run cleanly
     full = ["recorder", *(sys.argv[1:] if argv is None else argv)]
     parser = build_parser()
     args = parser.parse_args(remove_ros_args(full)[1:])
@@ -323,8 +306,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"recorder: error: {exc}", file=sys.stderr)
         return 2
     local_ros_defaults()  # loopback discovery, the project's Fast DDS profile
-    stop = StopRequest()
-    stop.install()
     rclpy.init(args=full, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     missing: list[str] = []

@@ -1,0 +1,42 @@
+"""Console scripts of the node executables (``ros2 run gpi_ros <executable>``).
+
+Each installs the stop-signal handler (:func:`gpi_ros.signals.stop_request`) before it imports
+numpy and rclpy, so a SIGINT or SIGTERM during the second of start-up also ends the process
+cleanly with exit code 0 instead of a ``KeyboardInterrupt`` traceback.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from gpi_ros.signals import stop_request
+
+
+def _main(module: str) -> int:
+    stop_request()
+    return importlib.import_module(module).main()
+
+
+def plant_sim() -> int:
+    """``plant_sim``: :func:`plant_sim.plant_node.main`."""
+    return _main("plant_sim.plant_node")
+
+
+def gpi_controller() -> int:
+    """``gpi_controller``: :func:`gpi_ros.nodes.gpi_controller.main`."""
+    return _main("gpi_ros.nodes.gpi_controller")
+
+
+def lqr_controller() -> int:
+    """``lqr_controller``: :func:`gpi_ros.nodes.lqr_controller.main`."""
+    return _main("gpi_ros.nodes.lqr_controller")
+
+
+def recorder() -> int:
+    """``recorder``: :func:`gpi_ros.nodes.recorder.main`."""
+    return _main("gpi_ros.nodes.recorder")
+
+
+def composed() -> int:
+    """``composed``: :func:`gpi_ros.compose.main` (the nodes of a stack file in one process)."""
+    return _main("gpi_ros.compose")
