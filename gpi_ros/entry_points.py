@@ -2,19 +2,28 @@
 
 Each installs the stop-signal handler (:func:`gpi_ros.signals.stop_request`) before it imports
 numpy and rclpy, so a SIGINT or SIGTERM during the second of start-up also ends the process
-cleanly with exit code 0 instead of a ``KeyboardInterrupt`` traceback.
+cleanly with exit code 0 instead of a ``KeyboardInterrupt`` traceback. Only a signal in the
+first ~0.1 s, while the interpreter itself starts (before this module runs), takes the default
+action: exit code -15 (SIGTERM) or 1 / -2 (SIGINT).
 """
 
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 
 from gpi_ros.signals import stop_request
 
 
 def _main(module: str) -> int:
     stop_request()
-    return importlib.import_module(module).main()
+    code = int(importlib.import_module(module).main() or 0)
+    # The node is shut down and its output written: leave now. The interpreter's finalization
+    # would restore the default signal handlers first, and a late SIGTERM would then kill it (-15).
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def plant_sim() -> int:
