@@ -131,6 +131,9 @@ def load_plants(info: BagInfo) -> list[PlantRun]:
             continue
         counts = {t: c for t, c in info.counts.items() if _namespace(t) == ns or t.startswith(_join(ns, ""))}
         runs.append(_plant_run(info.path, ns, states[ns], statuses[ns], params[ns], counts))
+        for topic, lost in sorted((info.recorder_lost or {}).items()):
+            if lost and topic in counts:
+                runs[-1].warnings.append(f"the recorder lost {lost} messages of {topic} (bag metadata)")
     return runs
 
 
@@ -281,6 +284,7 @@ def _bag_dict(info: BagInfo) -> dict:
     duration = max(0, info.end_ns - info.start_ns) * 1e-9
     return {"path": str(info.path), "name": info.path.name, "duration_s": duration,
             "message_counts": info.counts, "recorder_counts": info.recorder_counts,
+            "recorder_lost": info.recorder_lost,
             "rates_hz": {t: (c / duration if duration > 0 else None) for t, c in info.counts.items()}}
 
 
@@ -416,6 +420,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     if not args.quiet:
         print(format_tables(summary))
+        for name, block in summary["controllers"].items():  # losses, late starts: never silent
+            for text in block["warnings"]:
+                print(f"warning: {name}: {text}", file=sys.stderr)
         print(f"wrote {Path(args.out) / 'summary.json'}, summary.md, " + ", ".join(summary["figures"]),
               file=sys.stderr)
     return 0

@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator, Sequence
@@ -35,6 +36,12 @@ from gpi_ros.core.errors import GpiRosError
 BAG_VERSION = 9
 #: ``custom_data`` key of the per-topic message counts (JSON object topic -> count).
 COUNTS_KEY = "gpi_ros.recorder.message_counts"
+#: ``custom_data`` key of the messages the recorder knows it lost (JSON object topic -> count):
+#: gaps in the ``seq`` of a PlantState stream, DDS's lost-message count for the other topics.
+LOST_KEY = "gpi_ros.recorder.lost_messages"
+#: ``custom_data`` key of the first recorded ``seq`` of every PlantState stream (> 0: the
+#: recording began after the plant started).
+FIRST_SEQ_KEY = "gpi_ros.recorder.first_seq"
 #: Separator of definitions in a rosbag2 ``ros2msg`` schema.
 _SEPARATOR = "=" * 80 + "\n"
 #: Field types that are not messages.
@@ -153,6 +160,22 @@ def qos_record(reliable: bool = True, transient_local: bool = False, depth: int 
                liveliness_lease_duration=zero, avoid_ros_namespace_conventions=False)
 
 
+def plant_state_seq(cdr: bytes | memoryview) -> int:
+    """``seq`` of a serialized ``gpi_ros_interfaces/msg/PlantState`` (XCDR1, as rmw_fastrtps writes it).
+
+    Layout after the 4-byte encapsulation header: ``header.stamp`` (int32 sec, uint32 nanosec),
+    ``header.frame_id`` (uint32 length incl. the NUL, then the bytes), then ``seq`` (uint64,
+    aligned to 8 bytes from the start of the data). Reading one field is much cheaper than
+    deserializing the message, so the recorder can check every sample of a 1 kHz stream.
+    """
+    little = cdr[1] & 1  # encapsulation kind: 0x0000 CDR_BE, 0x0001 CDR_LE
+    order = "<" if little else ">"
+    (length,) = struct.unpack_from(order + "I", cdr, 4 + 8)
+    offset = 12 + length
+    offset += -offset % 8
+    return struct.unpack_from(order + "Q", cdr, 4 + offset)[0]
+
+
 # --------------------------------------------------------------------------------- writer
 class BagWriter:
     """A rosbag2 folder being written: metadata.yaml + one MCAP file with the schemas embedded.
@@ -172,6 +195,8 @@ class BagWriter:
         self._writer.open()
         self._connections: dict[str, Connection] = {}
         self._counts: dict[str, int] = {}
+        self.lost: dict[str, int] = {}
+        self.first_seq: dict[str, int] = {}
         self.closed = False
 
     def add_topic(self, topic: str, msgtype: str, offered_qos: Sequence[Qos] = ()) -> TypeDefinition:
@@ -213,6 +238,8 @@ class BagWriter:
         if not self.closed:
             self.closed = True
             self._writer.set_custom_data(COUNTS_KEY, json.dumps(self._counts, sort_keys=True))
+            self._writer.set_custom_data(LOST_KEY, json.dumps(self.lost, sort_keys=True))
+            self._writer.set_custom_data(FIRST_SEQ_KEY, json.dumps(self.first_seq, sort_keys=True))
             self._writer.close()
         return self.counts
 
@@ -238,7 +265,15 @@ class BagInfo:
     @property
     def recorder_counts(self) -> dict[str, int] | None:
         """Per-topic counts the recorder stored (None for a bag of another recorder)."""
-        text = self.custom_data.get(COUNTS_KEY)
+        return self._custom_counts(COUNTS_KEY)
+
+    @property
+    def recorder_lost(self) -> dict[str, int] | None:
+        """Per-topic messages the recorder knows it lost (None for a bag of another recorder)."""
+        return self._custom_counts(LOST_KEY)
+
+    def _custom_counts(self, key: str) -> dict[str, int] | None:
+        text = self.custom_data.get(key)
         return None if text is None else {str(k): int(v) for k, v in json.loads(text).items()}
 
 

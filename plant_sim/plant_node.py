@@ -217,7 +217,10 @@ class PlantSimNode(Node):
             self._step()
 
     def _ready(self) -> bool:
-        return (self.state_pub.get_subscription_count() >= self.min_subscribers
+        """``min_subscribers`` and ``min_controllers`` matched, and every state subscriber the graph
+        knows of (a recorder started beside the stack) matched too, so it gets sample 0."""
+        matched = self.state_pub.get_subscription_count()
+        return (matched >= self.min_subscribers and matched >= self.count_subscribers(self.state_pub.topic_name)
                 and self.command_sub.get_publisher_count() >= self.min_controllers)
 
     def _step(self) -> None:

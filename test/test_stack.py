@@ -26,7 +26,8 @@ def test_side_by_side_gives_each_controller_its_plant():
     stack = build_stack(load_scenario(ROOT / "config" / "paper.yaml"), clock_mode="lockstep",
                         controllers=["gpi", "lqr"], extra_subscribers=1)
     labels = sorted(node.label for node in stack.nodes)
-    assert labels == ["/gpi/gpi", "/gpi/plant_sim", "/lqr/lqr", "/lqr/plant_sim"]
+    # the executables' default names: `ros2 run gpi_ros gpi_controller --ros-args -r __ns:=/gpi` is /gpi/gpi_controller
+    assert labels == ["/gpi/gpi_controller", "/gpi/plant_sim", "/lqr/lqr_controller", "/lqr/plant_sim"]
     plants = {node.namespace: node for node in stack.nodes if node.executable == "plant_sim"}
     assert plants["/gpi"].parameters["controller"] == "gpi"
     assert plants["/gpi"].parameters["min_subscribers"] == 2  # controller + recorder
@@ -49,6 +50,8 @@ def test_shared_layout_selects_one_controller():
                         controllers=["gpi", "lqr"], namespace="plant", select="lqr")
     plant = next(n for n in stack.nodes if n.executable == "plant_sim")
     assert plant.namespace == "/plant" and plant.parameters["controller"] == "lqr"
+    # two controllers in one namespace: named after the controllers
+    assert sorted(n.label for n in stack.nodes) == ["/plant/gpi", "/plant/lqr", "/plant/plant_sim"]
     assert plant.parameters["min_controllers"] == 2
 
 

@@ -55,6 +55,7 @@ from typing import Callable, Sequence
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.topic_endpoint_info import TopicEndpointInfo
@@ -62,9 +63,11 @@ from rclpy.utilities import remove_ros_args
 
 from gpi_ros.nodes.executors import EXECUTORS, make_executor
 from gpi_ros.signals import stop_request
-from gpi_ros.bag import BagError, BagWriter, qos_record
+from gpi_ros.bag import BagError, BagWriter, plant_state_seq, qos_record
 from gpi_ros.process import local_ros_defaults
 
+#: The plants' state stream: numbered samples (``seq``), so the recorder can count every gap.
+STATE_TYPE = "gpi_ros_interfaces/msg/PlantState"
 #: Topics ``--all`` leaves out unless they are named explicitly.
 EXCLUDED_TOPICS = ("/rosout", "/parameter_events")
 #: Default subscription depth: ten seconds of a 1 kHz stream (a stalled recorder catches up losslessly).
@@ -118,6 +121,7 @@ class RecorderNode(Node):
         self._types: dict[str, tuple[str, type]] = {}
         self._ready_polls = 0
         self._taken = 0
+        self._last_seq: dict[str, int] = {}
         self._cutoff_ns = 2**63 - 1  # no cut-off until a stop is requested
         self.gate_timeout = gate_timeout
         self._gate_deadline = time.monotonic() + gate_timeout
@@ -214,7 +218,12 @@ class RecorderNode(Node):
         msgtype, msg_cls = self._types[topic]
         handler = self._on_message if self.message_info else self._on_message_now
         callback = functools.partial(handler, self.writer.connection(topic))
-        self.subscriptions_by_topic[topic] = self.create_subscription(msg_cls, topic, callback, qos, raw=True)
+        if msgtype == STATE_TYPE:  # the plant's numbered stream: every gap is counted
+            state_handler = self._on_state_info if self.message_info else self._on_state
+            callback = functools.partial(state_handler, callback, topic)
+        events = SubscriptionEventCallbacks(message_lost=functools.partial(self._on_lost, topic))
+        self.subscriptions_by_topic[topic] = self.create_subscription(msg_cls, topic, callback, qos, raw=True,
+                                                                      event_callbacks=events)
         self.get_logger().info(f"recording {topic} [{msgtype}] {qos.reliability.name.lower()} "
                                f"{qos.durability.name.lower()} depth {qos.depth}{note}")
 
@@ -229,6 +238,34 @@ class RecorderNode(Node):
         """Log time: when the callback runs (rclpy 9's EventsExecutor cannot pass the message info)."""
         self._taken += 1
         self.writer.write_connection(connection, time.time_ns(), data)
+
+    def _on_state(self, write: Callable, topic: str, data: bytes) -> None:
+        """A PlantState message: written, and a gap in its ``seq`` counted as lost in the bag's metadata."""
+        write(data)
+        self._check_seq(topic, data)
+
+    def _on_state_info(self, write: Callable, topic: str, data: bytes, info) -> None:
+        """:meth:`_on_state` with the message info (SingleThreadedExecutor)."""
+        write(data, info)
+        self._check_seq(topic, data)
+
+    def _check_seq(self, topic: str, data: bytes) -> None:
+        seq = plant_state_seq(data)
+        last = self._last_seq.get(topic)
+        if last is None:
+            self.writer.first_seq[topic] = seq
+        elif seq > last + 1:
+            self.writer.lost[topic] = self.writer.lost.get(topic, 0) + seq - last - 1
+            self.get_logger().warning(f"{topic}: {self.writer.lost[topic]} samples lost so far (seq {last} -> {seq})",
+                                      throttle_duration_sec=1.0)
+        if last is None or seq > last:
+            self._last_seq[topic] = seq
+
+    def _on_lost(self, topic: str, info) -> None:
+        """DDS reports messages of ``topic`` lost before they reached the recorder."""
+        if self._types[topic][0] != STATE_TYPE:  # the state streams count their seq gaps instead
+            self.writer.lost[topic] = int(info.total_count)
+        self.get_logger().warning(f"{topic}: DDS reports {info.total_count} messages lost", throttle_duration_sec=1.0)
 
     def drain(self, executor, cutoff_ns: int, timeout: float, abort: Callable[[], bool]) -> None:
         """Write what is still queued after a stop request, for at most ``timeout`` s.
@@ -335,6 +372,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"  {count:>9d}  {topic}")
     for topic in missing:
         print(f"  {'-':>9}  {topic} (never recorded)")
+    if writer.lost:
+        print("lost: " + json.dumps(writer.lost, sort_keys=True) + " (also in the bag's metadata)")
     print("counts: " + json.dumps(counts, sort_keys=True), flush=True)
     return 0
 
