@@ -84,14 +84,16 @@ def readme_blocks(text: str) -> list[list[Command]]:
 def test_the_readme_section_has_what_the_issue_asks_for():
     commands = [c.text for block in readme_blocks((ROOT / "README.md").read_text()) for c in block]
     joined = "\n".join(commands)
-    for needed in ("colcon build", "source install/setup.bash", "clock_mode:=lockstep", "record:=true",
+    for needed in ("colcon build", "source install/setup.bash", "ros2 pkg prefix gpi_ros", "command -v gpi-ros", "clock_mode:=lockstep", "record:=true",
                    "ros2 run gpi_ros plant_sim", "ros2 run gpi_ros gpi_controller", "ros2 run gpi_ros lqr_controller",
                    "ros2 run gpi_ros recorder", "/gpi/inject_damage", "/gpi/select_controller", "/gpi/reset",
                    "ros2 param set", "ros2 topic echo", "ros2 topic hz", "gpi-ros analyze", "ros2 run gpi_ros gpi-ros"):
         assert needed in joined, needed
     assert any(c.startswith("ros2 launch gpi_ros paper.launch.py") and "lockstep" not in c for c in commands)
-    assert all(block[-1].expected or block[-1].background is False for block in readme_blocks(
-        (ROOT / "README.md").read_text()))
+    # the README says what each command prints (only `source` prints nothing)
+    silent = [c.text for block in readme_blocks((ROOT / "README.md").read_text()) for c in block
+              if not c.expected and not c.text.startswith("source ")]
+    assert not silent, silent
 
 
 class Shell:
@@ -208,9 +210,10 @@ def test_every_command_runs_and_prints_what_the_readme_says(readme_run):
 def test_commands_ran_from_the_colcon_install_space(readme_run):
     work, results = readme_run
     assert (work / "install" / "gpi_ros" / "lib" / "gpi_ros" / "plant_sim").exists()
-    assert (work / "install" / "gpi_ros" / "bin" / "gpi-ros").exists()
-    launch_log = next(out for c, _, out in results if c.text.startswith("ros2 launch") and "lockstep" in c.text)
-    assert str(work / "install" / "gpi_ros" / "lib" / "gpi_ros" / "composed") in launch_log
+    outputs = {c.text: out.strip() for c, _, out in results}
+    # the overlay wins over the venv (which has gpi_ros too), and gpi-ros is on PATH from it
+    assert outputs["ros2 pkg prefix gpi_ros"] == str(work / "install" / "gpi_ros")
+    assert outputs["command -v gpi-ros"] == str(work / "install" / "gpi_ros" / "bin" / "gpi-ros")
 
 
 def test_lockstep_launch_reproduces_the_offline_runner_with_a_complete_bag(readme_run):
