@@ -7,7 +7,7 @@ from the scenario (default: the package's config/paper.yaml) into `<out>/params.
 values config/paper_params.yaml holds for `ros2 run`. The scenario's events (k3 -> 0.3 N/m with a
 state reset at t = 30 s of simulation time) are scheduled on every plant through its
 inject_damage service (`gpi-ros schedule`). The launch ends by itself, exit code 0, when every
-plant has run its duration.
+plant has run its duration; exit code 1 when a plant process or the scheduling failed.
 
 - `layout:=composed` (default): every node in one process on one executor (executable
   `composed`, gpi_ros/compose.py), the layout that holds 1 kHz in real time (docs/benchmarks.md);
@@ -90,8 +90,10 @@ def _run(context):
     finished = set()
 
     def on_plant_exit(event, _context):
+        if event.returncode != 0:  # ends the launch with exit code 1 (launch reports the error)
+            raise RuntimeError(f"gpi_ros: {event.action.name} exited with code {event.returncode}")
         finished.add(id(event.action))
-        if len(finished) == len(plants):  # every plant ran its duration (or failed): end the launch
+        if len(finished) == len(plants):  # every plant ran its duration: end the launch (exit code 0)
             return [LogInfo(msg="gpi_ros: the run is over"), EmitEvent(event=Shutdown(reason="run finished"))]
         return None
 
@@ -100,8 +102,7 @@ def _run(context):
 
 
 def _on_schedule_exit(event, _context):
-    """A run without its scheduled damage is not the experiment: stop it."""
+    """A run without its scheduled damage is not the experiment: stop it (launch exit code 1)."""
     if event.returncode != 0:
-        return [LogInfo(msg="gpi_ros: scheduling the scenario's events failed: stopping"),
-                EmitEvent(event=Shutdown(reason="events not scheduled"))]
+        raise RuntimeError(f"gpi_ros: scheduling the scenario's events failed (exit code {event.returncode})")
     return None

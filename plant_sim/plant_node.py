@@ -47,6 +47,7 @@ from .simulator import PlantSimulator, Sample, damping_gain
 CLOCK_MODES = ("realtime", "lockstep")
 NO_WAIT = Duration(seconds=0)
 LINGER_MIN_S = 1.0  # after the last sample, before the acknowledgements are checked
+GRAPH_WAIT_S = 2.0  # before sample 0: how long state subscribers on the graph are waited for to match
 
 
 class TimingRecorder:
@@ -217,11 +218,13 @@ class PlantSimNode(Node):
             self._step()
 
     def _ready(self) -> bool:
-        """``min_subscribers`` and ``min_controllers`` matched, and every state subscriber the graph
-        knows of (a recorder started beside the stack) matched too, so it gets sample 0."""
-        matched = self.state_pub.get_subscription_count()
-        return (matched >= self.min_subscribers and matched >= self.count_subscribers(self.state_pub.topic_name)
+        """``min_subscribers`` state subscribers and ``min_controllers`` command publishers matched."""
+        return (self.state_pub.get_subscription_count() >= self.min_subscribers
                 and self.command_sub.get_publisher_count() >= self.min_controllers)
+
+    def _unmatched_subscribers(self) -> int:
+        """State subscribers the graph shows that are not matched yet (a recorder started beside the stack)."""
+        return max(0, self.count_subscribers(self.state_pub.topic_name) - self.state_pub.get_subscription_count())
 
     def _step(self) -> None:
         if self.duration > 0 and self.sim.seq + 1 >= round(self.duration * self.sim.rate_hz):
@@ -365,7 +368,8 @@ def run_plants(executor, plants: list[PlantSimNode], running: Callable[[], bool]
 
     Several plants may share one executor (composition): they step at the same ticks. First
     every plant waits until ``min_subscribers`` state subscribers and ``min_controllers``
-    command publishers are matched, so the run starts connected.
+    command publishers are matched, and (at most ``GRAPH_WAIT_S`` longer) until every state
+    subscriber the graph shows is matched, so the run starts connected.
     Realtime: sample ``k`` is published at ``t_start + k dt`` of the monotonic clock; between
     ticks the executor handles commands and service calls (it sleeps in the executor until
     ``wake_margin`` before the tick, then polls, because the executor's wake-up overshoots).
@@ -374,8 +378,22 @@ def run_plants(executor, plants: list[PlantSimNode], running: Callable[[], bool]
     ``running()`` turns false (shutdown, a stop signal).
     """
     spin_once = ResilientSpinner(executor, plants[0].get_logger())
-    while running() and not all(p._ready() for p in plants):
+    ready_since = None
+    while running():
+        if not all(p._ready() for p in plants):
+            ready_since = None
+        elif not any(p._unmatched_subscribers() for p in plants):
+            break
+        else:  # give every state subscriber on the graph its sample 0, unless it never matches
+            ready_since = ready_since or time.monotonic()
+            if time.monotonic() - ready_since > GRAPH_WAIT_S:
+                plants[0].get_logger().warning(f"starting although {sum(p._unmatched_subscribers() for p in plants)} "
+                                               f"state subscriber(s) on the graph did not match in {GRAPH_WAIT_S:g} s "
+                                               "(incompatible QoS?)")
+                break
         spin_once(0.01)
+    if not running():
+        return
     modes = {p.mode for p in plants}
     if len(modes) > 1 or (len({p.sim.dt for p in plants}) > 1 and "realtime" in modes):
         raise ConfigError("clock_mode", "plants sharing a process need the same clock mode and rate")

@@ -244,7 +244,7 @@ def warn_unused_parameter_files(node: Node, args: Sequence[str]) -> list[str]:
     if not files:
         return []
     fqn = node.get_fully_qualified_name()
-    declared = [name for name in node._parameters]  # rclpy keeps the declared parameters there
+    declared = list(node.get_parameters_by_prefix(""))  # every declared parameter
     warnings = unused_file_warnings(files, fqn, declared)
     for text in warnings:
         node.get_logger().warning(text)
