@@ -13,7 +13,8 @@ import importlib
 import os
 import sys
 
-from gpi_ros.signals import stop_request
+from gpi_ros.signals import stop_request  # noqa: I001 (first: before anything heavy is imported)
+from gpi_ros.process import NODE_MODULES
 
 
 def _main(module: str) -> int:
@@ -49,3 +50,10 @@ def recorder() -> int:
 def composed() -> int:
     """``composed``: :func:`gpi_ros.compose.main` (the nodes of a stack file in one process)."""
     return _main("gpi_ros.compose")
+
+
+if __name__ == "__main__":  # python -m gpi_ros.entry_points EXECUTABLE [ARGS ...] (gpi_ros.process.node_command)
+    stop_request()
+    if len(sys.argv) < 2 or sys.argv[1] not in NODE_MODULES:
+        sys.exit(f"usage: python -m gpi_ros.entry_points {{{','.join(NODE_MODULES)}}} [ARGS ...]")
+    _main(NODE_MODULES[sys.argv.pop(1)])

@@ -87,7 +87,7 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
         plants = []
         if composed:
             manifest = write_manifest(stack, params, run_dir / "stack.yaml")
-            plants.append(group.start("composed", [sys.executable, "-m", "gpi_ros.compose", str(manifest)]))
+            plants.append(group.start_node("composed", "composed", args=[str(manifest)]))
         else:
             for spec in stack.nodes:  # controllers first, so the plants find them
                 if spec.executable != "plant_sim":

@@ -18,12 +18,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping, MutableMapping, Sequence
 
-#: Executable name -> module whose ``main`` it runs (console_scripts of setup.py).
+#: Executable name -> module whose ``main`` it runs (console_scripts of setup.py, gpi_ros.entry_points).
 NODE_MODULES = {
     "plant_sim": "plant_sim.plant_node",
     "gpi_controller": "gpi_ros.nodes.gpi_controller",
     "lqr_controller": "gpi_ros.nodes.lqr_controller",
     "recorder": "gpi_ros.nodes.recorder",
+    "composed": "gpi_ros.compose",
 }
 
 
@@ -99,10 +100,11 @@ def ros_environment(domain_id: int | None = None, extra: Mapping[str, str] | Non
 
 
 def node_command(executable: str, ros_args: Sequence[str] = (), args: Sequence[str] = ()) -> list[str]:
-    """Command line running one of the package's nodes with this interpreter."""
+    """Command line running one of the package's nodes with this interpreter, as its console script
+    does (:mod:`gpi_ros.entry_points`: the stop-signal handler first, ``os._exit`` at the end)."""
     if executable not in NODE_MODULES:
         raise ValueError(f"unknown node {executable!r}; known: {', '.join(NODE_MODULES)}")
-    command = [sys.executable, "-m", NODE_MODULES[executable], *args]
+    command = [sys.executable, "-m", "gpi_ros.entry_points", executable, *args]
     if ros_args:
         command += ["--ros-args", *ros_args]
     return command
