@@ -37,10 +37,11 @@ IFACE_FILES := $(IFACE_SRC)/CMakeLists.txt $(IFACE_SRC)/package.xml \
 WITH_DOMAIN_ID = export ROS_DOMAIN_ID="$${ROS_DOMAIN_ID:-$$(( $$$$ % 100 + 100 ))}"; \
 	echo "ROS_DOMAIN_ID=$$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$$ROS_AUTOMATIC_DISCOVERY_RANGE";
 
-# Sets AMENT_PREFIX_PATH to the venv (ament_index lookups: message definitions, package
-# share dirs) at the start of every python of the venv; keeps an existing value after it.
+# Adds the venv to AMENT_PREFIX_PATH (ament_index lookups: message definitions, package share
+# dirs, ros2 run) at the start of every python of the venv, after an existing value: a sourced
+# overlay (a colcon install/setup.bash) comes first, as in a ROS install.
 define AMENT_PTH
-import os, sys; _p = [x for x in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if x]; os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join(_p if sys.prefix in _p else [sys.prefix] + _p)
+import os, sys; _p = [x for x in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if x]; os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join(_p if sys.prefix in _p else _p + [sys.prefix])
 endef
 export AMENT_PTH
 
@@ -69,8 +70,6 @@ $(VENV)/.deps: requirements.txt requirements-build.txt
 	  { echo "$(PYTHON) is not CPython 3.11: the ROS 2 Kilted PyPI wheels are cp311 only (make PYTHON=python3.11)"; exit 1; }
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install $(PIP_FLAGS) -r requirements.txt -r requirements-build.txt
-	site=$$($(VPY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])'); \
-	printf '%s\n' "$$AMENT_PTH" > "$$site/gpi_ros_ament_prefix_path.pth"
 	touch $@
 
 # 2. The interface package, built with plain cmake and installed into the venv prefix
@@ -92,14 +91,26 @@ $(VENV)/.interfaces: $(VENV)/.deps $(IFACE_FILES)
 	touch $@
 
 # 3. gpi_ros itself, editable. --use-pep517: see requirements-build.txt (setuptools).
-#    Editable wheels skip setup.py's data_files, so the share/ entries that colcon would
-#    install are linked into the venv by hand (like colcon build --symlink-install).
-$(VENV)/.package: $(VENV)/.deps setup.py setup.cfg package.xml
+#    Editable wheels skip setup.py's data_files and put the console scripts in .venv/bin, so the
+#    venv is made an install space by hand, as colcon build --symlink-install would: real
+#    share/gpi_ros directories with one link per file (ros2 launch walks share/ with os.walk,
+#    which does not enter linked directories) and lib/gpi_ros/<executable> links to the
+#    console scripts (where ros2 run and ros2 pkg executables look).
+SHARE_FILES := package.xml $(wildcard config/*.yaml config/*.xml launch/*.launch.py)
+
+$(VENV)/.package: $(VENV)/.deps setup.py setup.cfg Makefile $(SHARE_FILES)
 	$(VPY) -m pip install $(PIP_FLAGS) --no-deps --no-build-isolation --use-pep517 -e .
-	mkdir -p $(VENV)/share/ament_index/resource_index/packages $(VENV)/share/gpi_ros
+	site=$$($(VPY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])'); \
+	printf '%s\n' "$$AMENT_PTH" > "$$site/gpi_ros_ament_prefix_path.pth"
+	mkdir -p $(VENV)/share/ament_index/resource_index/packages
 	cp resource/gpi_ros $(VENV)/share/ament_index/resource_index/packages/gpi_ros
-	ln -sfn $(CURDIR)/package.xml $(VENV)/share/gpi_ros/package.xml
-	for d in config launch; do [ ! -d $$d ] || ln -sfn $(CURDIR)/$$d $(VENV)/share/gpi_ros/$$d; done
+	rm -rf $(VENV)/share/gpi_ros $(VENV)/lib/gpi_ros
+	for f in $(SHARE_FILES); do mkdir -p $(VENV)/share/gpi_ros/$$(dirname $$f); \
+	  ln -s $(CURDIR)/$$f $(VENV)/share/gpi_ros/$$f; done
+	mkdir -p $(VENV)/lib/gpi_ros
+	for exe in $$($(VPY) -c 'from importlib.metadata import distribution as d; \
+	  print(*(e.name for e in d("gpi_ros").entry_points if e.group == "console_scripts"))'); do \
+	  ln -s ../../bin/$$exe $(VENV)/lib/gpi_ros/$$exe; done
 	touch $@
 
 # nft (nftables) for the emulated-hosts tests (test/test_ros_network.py) and bench/hosts.py: installed

@@ -158,6 +158,9 @@ def load_plants(info: BagInfo) -> list[PlantRun]:
         streams = {key: np.asarray(v, float) * 1e-9 for key, v in received.items() if _namespace(key[0]) == ns}
         run.silences = stream_silences(streams, state_log, sim, info.start_ns * 1e-9)
         runs.append(run)
+        for topic, lost in sorted((info.recorder_lost or {}).items()):
+            if lost and topic in counts:
+                runs[-1].warnings.append(f"the recorder lost {lost} messages of {topic} (bag metadata)")
     return runs
 
 
@@ -371,6 +374,7 @@ def _bag_dict(info: BagInfo) -> dict:
     duration = max(0, info.end_ns - info.start_ns) * 1e-9
     return {"path": str(info.path), "name": info.path.name, "duration_s": duration,
             "message_counts": info.counts, "recorder_counts": info.recorder_counts,
+            "recorder_lost": info.recorder_lost,
             "rates_hz": {t: (c / duration if duration > 0 else None) for t, c in info.counts.items()}}
 
 
@@ -554,6 +558,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(line, file=sys.stderr)
     if not args.quiet:
         print(format_tables(summary))
+        for name, block in summary["controllers"].items():  # losses, late starts: never silent
+            for text in block["warnings"]:
+                print(f"warning: {name}: {text}", file=sys.stderr)
         print(f"wrote {Path(args.out) / 'summary.json'}, summary.md, " + ", ".join(summary["figures"]),
               file=sys.stderr)
     return 0

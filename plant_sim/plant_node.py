@@ -28,6 +28,7 @@ import resource
 import sys
 import threading
 import time
+from typing import Callable
 
 import numpy as np
 import rclpy
@@ -56,6 +57,7 @@ LINGER_MIN_S = 1.0  # after the last sample, before the acknowledgements are che
 #: GIL switch interval of a realtime plant process (s): a loop thread waking for its tick waits at
 #: most this long for a thread running Python (the default, 5 ms, is five 1 kHz periods).
 SWITCH_INTERVAL = 1e-4
+GRAPH_WAIT_S = 2.0  # before sample 0: how long state subscribers on the graph are waited for to match
 
 
 class TimingRecorder:
@@ -231,9 +233,9 @@ class PlantSimNode(Node):
         self.progress_pub.publish(msg)
 
     @staticmethod
-    def run_group(executor, plants: list["PlantSimNode"]) -> None:
+    def run_group(executor, plants: list["PlantSimNode"], running: Callable[[], bool] = rclpy.ok) -> None:
         """The loop of one or more plants sharing an executor (see :func:`run_plants`)."""
-        run_plants(executor, plants)
+        run_plants(executor, plants, running)
 
     def _on_lockstep_watchdog(self) -> None:
         """Lockstep: step without the command once ``lockstep_timeout`` s have passed since the last sample."""
@@ -242,8 +244,13 @@ class PlantSimNode(Node):
                 self._step()
 
     def _ready(self) -> bool:
+        """``min_subscribers`` state subscribers and ``min_controllers`` command publishers matched."""
         return (self.state_pub.get_subscription_count() >= self.min_subscribers
                 and self.command_sub.get_publisher_count() >= self.min_controllers)
+
+    def _unmatched_subscribers(self) -> int:
+        """State subscribers the graph shows that are not matched yet (a recorder started beside the stack)."""
+        return max(0, self.count_subscribers(self.state_pub.topic_name) - self.state_pub.get_subscription_count())
 
     def _step(self) -> None:
         if self.duration > 0 and self.sim.seq + 1 >= round(self.duration * self.sim.rate_hz):
@@ -383,12 +390,13 @@ class PlantSimNode(Node):
         return accepted()
 
 
-def run_plants(executor, plants: list[PlantSimNode]) -> None:
+def run_plants(executor, plants: list[PlantSimNode], running: Callable[[], bool] = rclpy.ok) -> None:
     """The plants' loop: fixed-rate stepping (realtime) or stepping on commands (lockstep).
 
     Several plants may share one executor (composition): they step at the same ticks. First
     every plant waits until ``min_subscribers`` state subscribers and ``min_controllers``
-    command publishers are matched, so the run starts connected.
+    command publishers are matched, and (at most ``GRAPH_WAIT_S`` longer) until every state
+    subscriber the graph shows is matched, so the run starts connected.
     Before the first sample the start-up garbage is frozen (``gc.freeze``: a full collection
     then walks only what the run allocates, microseconds instead of milliseconds) and the GIL
     switch interval is shortened to :data:`SWITCH_INTERVAL` (a thread waiting for the
@@ -397,11 +405,26 @@ def run_plants(executor, plants: list[PlantSimNode]) -> None:
     :class:`PlantLoop` thread; this thread's executor only handles commands and service calls
     meanwhile. A tick more than 10 periods late is not caught up: the schedule restarts from
     now (counted in ``overruns``, the periods in between in ``skipped``). The loop ends when
-    every plant is done (``exit_when_done``).
+    every plant is done (``exit_when_done``) or ``running()`` turns false (shutdown, a stop
+    signal: the loop thread is stopped within 10 ms).
     """
     spin_once = ResilientSpinner(executor, plants[0].get_logger())
-    while rclpy.ok() and not all(p._ready() for p in plants):
+    ready_since = None
+    while running():
+        if not all(p._ready() for p in plants):
+            ready_since = None
+        elif not any(p._unmatched_subscribers() for p in plants):
+            break
+        else:  # give every state subscriber on the graph its sample 0, unless it never matches
+            ready_since = ready_since or time.monotonic()
+            if time.monotonic() - ready_since > GRAPH_WAIT_S:
+                plants[0].get_logger().warning(f"starting although {sum(p._unmatched_subscribers() for p in plants)} "
+                                               f"state subscriber(s) on the graph did not match in {GRAPH_WAIT_S:g} s "
+                                               "(incompatible QoS?)")
+                break
         spin_once(0.01)
+    if not running():
+        return
     modes = {p.mode for p in plants}
     if len(modes) > 1 or (len({p.sim.dt for p in plants}) > 1 and "realtime" in modes):
         raise ConfigError("clock_mode", "plants sharing a process need the same clock mode and rate")
@@ -417,14 +440,14 @@ def run_plants(executor, plants: list[PlantSimNode]) -> None:
     def linger() -> None:  # let the subscribers take what is still in flight before the writers go
         start = time.monotonic()
         end = start + max(p.exit_linger for p in plants)
-        while rclpy.ok() and time.monotonic() < end:
+        while running() and time.monotonic() < end:
             spin_once(0.01)  # at least LINGER_MIN_S (the nodes composed with the plants answer too),
             if time.monotonic() - start >= min(LINGER_MIN_S, end - start) and \
                     all(p.state_pub.wait_for_all_acked(NO_WAIT) for p in plants):  # then until acknowledged
                 return
 
     if plants[0].mode == "lockstep":
-        while rclpy.ok() and not done():
+        while running() and not done():
             spin_once(0.002)
             for plant in plants:
                 plant._on_lockstep_watchdog()
@@ -434,8 +457,8 @@ def run_plants(executor, plants: list[PlantSimNode]) -> None:
     thread = PlantLoop(plants, dt, plants[0].wake_margin)
     thread.start()
     try:
-        while rclpy.ok() and not done() and thread.error is None:  # the executor only does I/O
-            spin_once(0.05)
+        while running() and not done() and thread.error is None:  # the executor only does I/O
+            spin_once(0.01)
     finally:
         thread.stop()
         thread.join(timeout=5.0)
