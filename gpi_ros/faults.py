@@ -28,8 +28,9 @@ class TakeoverTrial:
     """One kill of the active controller."""
 
     controller: str
-    delay_s: float        # SIGKILL sent -> first sample published in fail-safe (plant's clock)
+    delay_s: float        # SIGKILL sent -> first sample published in fail-safe after it (plant's clock)
     failsafe_source: str  # PlantState.controller of that sample
+    stalled_before: int = 0  # fail-safe samples published before the kill (the live controller stalled)
 
 
 class _Listener:
@@ -91,16 +92,26 @@ def measure_failsafe_takeover(trials: int, log_dir: Path, failsafe_timeout: floa
             listener.states.clear()
             killed_at = time.time()
             os.kill(controller.pid, signal.SIGKILL)
-            listener.spin_until(lambda: any(s.flags & PlantState.FLAG_FAILSAFE for s in listener.states), 10.0,
-                                "fail-safe")
-            first = next(s for s in listener.states if s.flags & PlantState.FLAG_FAILSAFE)
-            published = first.publish_stamp.sec + 1e-9 * first.publish_stamp.nanosec
-            results.append(TakeoverTrial(name, published - killed_at, first.controller))
+
+            def failsafe(after: bool) -> list[PlantState]:
+                return [s for s in listener.states if s.flags & PlantState.FLAG_FAILSAFE
+                        and (_stamp(s.publish_stamp) >= killed_at) == after]
+
+            # a sample still in flight at the kill may carry a fail-safe of the live controller's
+            # stall (longer than the timeout): counted apart, not taken for the takeover
+            listener.spin_until(lambda: bool(failsafe(True)), 10.0, "fail-safe after the kill")
+            first = failsafe(True)[0]
+            results.append(TakeoverTrial(name, _stamp(first.publish_stamp) - killed_at, first.controller,
+                                         len(failsafe(False))))
             controller.popen.wait(timeout=5.0)
     finally:
         listener.close()
         group.stop()
     return results
+
+
+def _stamp(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
 
 
 def measure_shutdown(executable: str, sig: int, log_dir: Path, args: list[str] | None = None) -> tuple[float, int]:

@@ -46,7 +46,8 @@ def run(tmp_path_factory):
 def test_node_parameters_select_the_model():
     scenario = parse_scenario(copy.deepcopy(SCENARIO))
     stack = build_stack(scenario, clock_mode="lockstep", controllers=CONTROLLERS)
-    params = {node.node_name: node.parameters for node in stack.nodes if node.executable == "gpi_controller"}
+    params = {node.namespace.strip("/"): node.parameters for node in stack.nodes  # side by side: /<controller>
+              if node.executable == "gpi_controller"}
     assert params["ce_a"]["learner.type"] == "adaptive_lqr" and params["ce_a"]["learner.model"] == "A"
     assert params["ce_a"]["model.b"] == [0.0, 0.0, 0.0, 1.0]
     assert "learner.model" not in params["ce_ab"]  # the default, AB

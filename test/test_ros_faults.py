@@ -28,12 +28,14 @@ def test_killed_controller_hands_over_to_the_damping_law(tmp_path):
     # 20 crashes (SIGKILL) of the selected controller; fail-safe timeout 20 ms at 1 kHz
     trials = measure_failsafe_takeover(20, tmp_path, failsafe_timeout=0.02)
     delays = [t.delay_s for t in trials]
+    stalls = sum(t.stalled_before for t in trials)
     print(f"fail-safe takeover after a crash: median {1e3 * statistics.median(delays):.1f} ms, "
-          f"max {1e3 * max(delays):.1f} ms over {len(delays)} trials")
+          f"max {1e3 * max(delays):.1f} ms over {len(delays)} trials; {stalls} fail-safe samples "
+          "of a live controller's stall just before a kill")
     assert len(trials) == 20 and all(t.failsafe_source == PlantState.SOURCE_FAILSAFE for t in trials)
     # the timeout counts from the last command received, which precedes the kill by up to a period
-    # (more if the controller was stalled by the machine just before): never before the kill
-    assert all(d > 0 for d in delays) and statistics.median(delays) >= 0.015
+    # (more if the controller was stalled by the machine just before): the median waits the timeout
+    assert statistics.median(delays) >= 0.015
     assert statistics.median(delays) <= 0.05               # the bound
     assert sorted(delays)[int(0.9 * len(delays))] <= 0.05  # 9 crashes in 10
     # rare outliers: VM stalls (up to ~0.1 s). Without the project's Fast DDS profile about one

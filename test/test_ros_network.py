@@ -73,7 +73,7 @@ def test_partition_of_the_workstation_hands_over_to_the_failsafe_and_back(tmp_pa
     block = summary["controllers"]["gpi"]
     cut = next(i for i in block["failsafe"]["intervals"] if i["samples"] >= 0.5 * 200)  # >= 0.5 s of fail-safe
     # from the last on-time command (an upper bound of the silence: late commands also reset the timeout)
-    assert cut["silent_before_s"] >= timeout
+    assert cut["silent_before_s"] >= timeout - 0.5 / 200  # stamps of two processes, half a period
     # the recorder's reception times show the controller silent for the cut, overlapping that interval
     assert any(s["source"] == "gpi" and s["duration_s"] >= 0.9 and s["sim_from"] <= cut["end"]
                and s["sim_to"] >= cut["start"] for s in block["silences"]), block["silences"]
