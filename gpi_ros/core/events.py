@@ -10,7 +10,9 @@ UPDATE = "update"
 HALT = "halt"
 RESTART = "restart"
 REJECTED = "rejected"
-EVENT_KINDS = (UPDATE, HALT, RESTART, REJECTED)
+#: The learner cannot learn (windows refused in a row, probing off or capped): said once per episode.
+STALLED = "stalled"
+EVENT_KINDS = (UPDATE, HALT, RESTART, REJECTED, STALLED)
 
 
 @dataclass(frozen=True)
@@ -24,7 +26,8 @@ class LearnerEvent:
     iteration
         Number of accepted updates so far (after this event).
     kind
-        ``"update"``, ``"halt"``, ``"restart"`` or ``"rejected"``.
+        ``"update"``, ``"halt"``, ``"restart"``, ``"rejected"`` or ``"stalled"`` (the learner cannot
+        learn with its settings; ``reason`` says why and which setting would help).
     reason
         Why, in words (thresholds and the measured values).
     residual

@@ -77,7 +77,20 @@ from .detection import ChangeDetector
 from .windowing import RowBuffer, WindowedLearner, cumulative_by_group
 
 MODES = ("paper", "robust")
+#: Sub-interval length (s) of the default rule ``T = n · SUBINTERVAL``: detection decides every
+#: sub-interval (two in a row: 0.1 s), and at 1 kHz a sub-interval still holds 50 samples.
+SUBINTERVAL = 0.05
+
+
+def default_subintervals(unknowns: int) -> int:
+    """Default ``n`` for ``unknowns`` regression unknowns: ``max(30, 3 · unknowns)``.
+
+    Three equations per unknown keep one window's least squares overdetermined enough that a
+    refused window means poor excitation, not too few rows; 30 is the paper's (L = 10).
+    """
+    return max(30, 3 * int(unknowns))
 _TINY = float(np.finfo(float).tiny)
+_NOT_EXCITED = " (not enough excitation)"
 _EPS = float(np.finfo(float).eps)
 
 
@@ -98,19 +111,20 @@ class GpiConfig:
     Attributes
     ----------
     T
-        Window length (s): weights are re-fitted every ``T`` (paper: 6.6).
+        Window length (s): weights are re-fitted every ``T`` (paper: 6.6). None (or 0): the rule
+        ``T = n · SUBINTERVAL`` (0.05 s sub-intervals; ``paper`` mode: 6.6).
     n
-        Sub-intervals per window, ``n >= L`` (paper: 30).
+        Sub-intervals per window, ``n >= L``. None (or 0): ``max(30, 3 L)`` (``paper``: 30).
     delta1
         Halt threshold (paper: 1e-10). ``paper``: on ``||ε||``; ``robust``: on
         ``||ε|| / ||Ψ̂||``.
     delta2
-        Restart threshold (paper: 1). ``paper``: on the window's ``||ε||``;
-        ``robust``: on each sub-interval's ``|ε_l| / (Ψ̂_l + noise_floor)``.
+        Restart threshold. ``paper``: on the window's ``||ε||`` (default 1, the paper's);
+        ``robust``: on each sub-interval's ``|ε_l| / (Ψ̂_l + noise_floor)`` (default 0.1).
     mode
         ``"paper"`` or ``"robust"`` (see the module docstring).
     sweeps
-        Policy-improvement sweeps per window (``robust`` only).
+        Policy-improvement sweeps per window (``robust`` only; default 20).
     sweep_tol
         Relative weight change that ends the sweeps early.
     cond_max
@@ -128,8 +142,8 @@ class GpiConfig:
         measurement noise; 0 = off.
     probing
         :class:`~gpi_ros.core.probing.ProbingConfig` of a probing signal added to the policy for
-        ``duration`` s after every (re)start (``robust`` only: its rows stay exact off-policy);
-        default: none, as in the paper.
+        the time the learner needs it (``robust`` only: its rows stay exact off-policy; the
+        ``paper`` mode never probes). Default: ``when: auto``, 0.1 of the state's size.
     min_window_cost
         Smallest accepted ``Σ Ψ̂_l`` of a window, for noisy sensors.
     gain_growth_max
@@ -144,49 +158,72 @@ class GpiConfig:
         the last restart); 1 = only the window just finished, as in the paper.
     max_gap
         Longest step (s) treated as data; longer ones drop the window (default ``T/n``).
+    eager
+        ``robust``: while there is no value estimate (after the start or a restart), try the
+        fit at every sub-interval end on the rows since the (re)start, not only at the window
+        end: the learner leaves the safe policy as soon as its data excite the basis.
+    converge_tol
+        Relative gain change between two accepted updates that ends a learning episode
+        (probing off, windows refused afterwards no longer count as a failure to learn).
+    stall_windows
+        Windows refused in a row, while learning and with no probing left to add, after
+        which the learner says once that it cannot learn (a ``stalled`` event).
     """
 
-    T: float = 6.6
-    n: int = 30
+    T: float | None = None
+    n: int | None = None
     delta1: float = 1e-10
-    delta2: float = 1.0
+    delta2: float | None = None
     mode: str = "robust"
-    sweeps: int = 1
+    sweeps: int = 20
     sweep_tol: float = 1e-9
     cond_max: float = 1e8
     detect_consecutive: int = 2
     noise_floor: float = 0.0
     noise_sigmas: float = 3.0
     filter_tau: float = 0.0
-    probing: ProbingConfig = field(default_factory=lambda: ProbingConfig(kind="none"))
+    probing: ProbingConfig = field(default_factory=ProbingConfig)
     min_window_cost: float = 0.0
     memory: int = 1
     anchored: bool = True
     gain_growth_max: float = 10.0
     monotone_tol: float = 1e-6
     max_gap: float | None = None
+    eager: bool = True
+    converge_tol: float = 1e-3
+    stall_windows: int = 3
 
     def validated(self, L: int) -> "GpiConfig":
-        """Return a checked copy; raises :class:`ConfigError` naming the field."""
-        T = positive(self.T, "T")
-        n = integer(self.n, "n", minimum=1)
+        """Return a checked copy with the defaults' rules applied; raises :class:`ConfigError`
+        naming the field."""
+        mode = choice(self.mode, "mode", MODES)
+        paper = mode == "paper"
+        n = (30 if paper else default_subintervals(L)) if not self.n else integer(self.n, "n", minimum=1)
         if n < L:
             raise ConfigError("n", f"expected at least L = {L} sub-intervals (one equation per weight), got {n}")
+        T = (6.6 if paper else n * SUBINTERVAL) if not self.T else positive(self.T, "T")
         delta1 = positive(self.delta1, "delta1", allow_zero=True)
-        delta2 = positive(self.delta2, "delta2")
+        delta2 = (1.0 if paper else 0.1) if self.delta2 is None else positive(self.delta2, "delta2")
         if delta2 < delta1:
             raise ConfigError("delta2", f"expected delta2 >= delta1 = {delta1:g}, got {delta2:g}")
         max_gap = T / n if self.max_gap is None else positive(self.max_gap, "max_gap")
+        probing = (self.probing if isinstance(self.probing, ProbingConfig)
+                   else ProbingConfig(**dict(self.probing))).validated()
+        if paper:  # the literal algorithm's rows are on-policy only
+            probing = replace(probing, kind="none")
+        if not isinstance(self.eager, (bool, np.bool_)):
+            raise ConfigError("eager", f"expected true or false, got {self.eager!r}")
         return replace(
-            self, T=T, n=n, delta1=delta1, delta2=delta2, mode=choice(self.mode, "mode", MODES),
+            self, T=T, n=n, delta1=delta1, delta2=delta2, mode=mode, eager=bool(self.eager),
+            converge_tol=positive(self.converge_tol, "converge_tol", allow_zero=True),
+            stall_windows=integer(self.stall_windows, "stall_windows", minimum=1),
             sweeps=integer(self.sweeps, "sweeps", minimum=1), sweep_tol=positive(self.sweep_tol, "sweep_tol", allow_zero=True),
             cond_max=positive(self.cond_max, "cond_max"),
             detect_consecutive=integer(self.detect_consecutive, "detect_consecutive", minimum=1),
             noise_floor=positive(self.noise_floor, "noise_floor", allow_zero=True),
             noise_sigmas=positive(self.noise_sigmas, "noise_sigmas", allow_zero=True),
             filter_tau=positive(self.filter_tau, "filter_tau", allow_zero=True),
-            probing=(self.probing if isinstance(self.probing, ProbingConfig)
-                     else ProbingConfig(**dict(self.probing))).validated(),
+            probing=probing,
             min_window_cost=positive(self.min_window_cost, "min_window_cost", allow_zero=True),
             memory=integer(self.memory, "memory", minimum=1), max_gap=max_gap,
             gain_growth_max=positive(self.gain_growth_max, "gain_growth_max"),
@@ -262,6 +299,7 @@ class GpiLearner(WindowedLearner):
         super().__init__(n, m, self.config.T, self.config.n, self.config.max_gap, self.config.filter_tau,
                          self.config.probing)
         self.L, self.m = L, m
+        self.converge_tol, self.stall_windows = self.config.converge_tol, self.config.stall_windows
         self._linear = isinstance(basis, QuadraticBasis) and self.B is not None
         # D(x) = D_map' x in the linear-quadratic case (rows: D(e_i) flattened)
         self._D_map = (np.stack([(basis.gradient(e[None, :])[0] @ self.B).ravel() for e in np.eye(n)])
@@ -275,6 +313,7 @@ class GpiLearner(WindowedLearner):
                                 q=(), uRu=(),
                                 Du=(L,), DD=(L, L))
         self._prev_D: np.ndarray | None = None  # D(x_prev), cached between batches
+        self._last_cond = float("nan")
         self._own_rows_of: np.ndarray | None = None  # weights the stored phi_own/psi_own rows are for
         self.iteration = 0
         self.weights = self.W0.copy()          # policy weights: u = -½R⁻¹D(x)'W
@@ -408,16 +447,35 @@ class GpiLearner(WindowedLearner):
         self._stats.close(x_end=x, phi_end=phi)
         events: list[LearnerEvent] = []
         if self.config.mode == "robust":
-            self._store_own_row(self._stats.last)
+            row = self._stats.last
+            self._store_own_row(row)
+            self._note_row_cost(float(self._stats.q[row]))
             if self._value_of is not None:
-                restart = self._detect(t, self._stats.last)
+                restart = self._detect(t, row)
                 if restart is not None:
                     return [restart], True
+            elif self.config.eager and not last and self._stats.count >= self.L:
+                update = self._eager_fit(t)
+                if update is not None:
+                    return [update], True
         if last:
-            events.append(self._decide(t))
+            events += self._decide(t)
         else:
             self._stats.open(new_window=False, x_start=x, phi_start=phi)
         return events, False
+
+    def _eager_fit(self, t: float) -> LearnerEvent | None:
+        """``eager``: fit on the rows since the (re)start at a sub-interval end (no estimate yet).
+
+        A refusal is silent (it is not a window); one for lack of excitation switches probing on.
+        """
+        accepted, problem, sweeps, excitation = self._sweep_fit(self.weights, None, self._stats.count)
+        if excitation:
+            self._not_excited(t, self.R)
+        if accepted is None or problem:  # only a finished sweep sequence: no half-improved policy
+            return None
+        return self._apply_update(t, accepted, problem, sweeps, float("nan"), float("nan"),
+                                  prefix=f"early fit on {min(self._stats.count, self._fit_rows)} rows: ")
 
     def _detect(self, t: float, row: int) -> LearnerEvent | None:
         """Rule 1: Bellman residual of the value estimate on the finished sub-interval."""
@@ -431,11 +489,15 @@ class GpiLearner(WindowedLearner):
             spread = sigma * float(np.linalg.norm(np.einsum("kln,l->kn", G, self.weights)))
         if not self._detector.update(eps, float(psi), spread):
             return None
-        return self._restart(t, self._detector.reason(), abs(eps), self._detector.last_ratio, float("nan"))
+        return self._restart(t, self._detector.reason(), abs(eps), self._detector.last_ratio, float("nan"),
+                             keep=self._detector.above)
 
-    def _restart(self, t: float, reason: str, residual: float, normalized: float, cond: float) -> LearnerEvent:
-        self._stats.clear()
-        self.probing.restart(t)
+    def _restart(self, t: float, reason: str, residual: float, normalized: float, cond: float,
+                 keep: int = 0) -> LearnerEvent:
+        """Back to ``W0``; the ``keep`` newest rows (the sub-intervals that revealed the change:
+        data of the new dynamics, valid for any policy) stay for the next fit."""
+        self._stats.clear(keep=keep if self.config.mode == "robust" else 0)
+        self._episode_restart(t)
         self.weights = self.W0.copy()
         self._value_of = None
         self._detector.reset()
@@ -448,9 +510,9 @@ class GpiLearner(WindowedLearner):
                             residual_normalized=normalized, cond_phi=cond, weights=self.weights.copy(),
                             gain=None if self._K is None else self._K.copy(), sweeps=sweeps)
 
-    def _decide(self, t: float) -> LearnerEvent:
+    def _decide(self, t: float) -> list[LearnerEvent]:
         if self.config.mode == "paper":
-            return self._decide_paper(t)
+            return [self._decide_paper(t)]
         return self._decide_robust(t)
 
     def _decide_paper(self, t: float) -> LearnerEvent:
@@ -470,7 +532,7 @@ class GpiLearner(WindowedLearner):
         self._set_gain()
         return self._event(t, UPDATE, f"W = pinv(Phi) Psi (||eps|| = {r:.3g})", r, normalized, cond, sweeps=1)
 
-    def _decide_robust(self, t: float) -> LearnerEvent:
+    def _decide_robust(self, t: float) -> list[LearnerEvent]:
         c = self.config
         first_rows = _gpi_rows(self._stats, self.weights, recent=self._closed, anchored=c.anchored,
                                own=self._own_rows_of is self.weights)
@@ -479,18 +541,44 @@ class GpiLearner(WindowedLearner):
         r = _norm(eps)
         normalized = r / max(_norm(Psi), _TINY)
         if self._value_of is not None and normalized < c.delta1:
-            return self._event(t, HALT, f"converged: ||eps||/||Psi|| = {normalized:.3g} < delta1 = {c.delta1:g}",
-                               r, normalized, float("nan"))
-        E = self.weights
+            self._halted(t)
+            return [self._event(t, HALT, f"converged: ||eps||/||Psi|| = {normalized:.3g} < delta1 = {c.delta1:g}",
+                                r, normalized, float("nan"))]
+        accepted, problem, sweeps, excitation = self._sweep_fit(
+            self.weights, first_rows if self._fit_rows <= self._closed else None, self._fit_rows)
+        if accepted is None:
+            cond = self._last_cond
+            if excitation:
+                self._not_excited(t, self.R)
+            events = [self._event(t, REJECTED, f"window refused: {problem}", r, normalized,
+                                  cond if np.isfinite(cond) else float("nan"))]
+            stalled = self._refused(t, problem, excitation, self.iteration, self.weights, self._K)
+            return events + ([] if stalled is None else [stalled])
+        return [self._apply_update(t, accepted, problem, sweeps, r, normalized)]
+
+    def _sweep_fit(self, E: np.ndarray, first_rows: tuple[np.ndarray, np.ndarray] | None, recent: int
+                   ) -> tuple[tuple[np.ndarray, np.ndarray, float] | None, str, int, bool]:
+        """Rule 4: fit, improve and re-evaluate on the same rows (the ``recent`` newest).
+
+        Returns ``(accepted, problem, sweeps, excitation)``: the last accepted
+        ``(W, E, cond)`` (None if the first fit was refused), why the sweeps stopped, how many
+        were accepted, and whether the first fit was refused for lack of excitation.
+        """
+        c = self.config
         accepted: tuple[np.ndarray, np.ndarray, float] | None = None
         problem = ""
         sweeps = 0
+        excitation = False
+        self._last_cond = float("nan")
         for sweep in range(c.sweeps):
-            if sweep == 0 and self._fit_rows <= self._closed:  # the rows just built for the halt test
+            if sweep == 0 and first_rows is not None:  # the rows just built for the halt test
                 Phi, Psi = first_rows
             else:
-                Phi, Psi = _gpi_rows(self._stats, E, recent=self._fit_rows, anchored=c.anchored)
+                Phi, Psi = _gpi_rows(self._stats, E, recent=recent, anchored=c.anchored)
             W, cond, problem = self._fit(Phi, Psi)
+            if sweep == 0:
+                self._last_cond = cond
+                excitation = problem.endswith(_NOT_EXCITED)
             if not problem:
                 problem = self._implausible(W, None if accepted is None else accepted[0])
             if problem:
@@ -501,16 +589,18 @@ class GpiLearner(WindowedLearner):
             if converged:
                 break
             E = W
-        if accepted is None:
-            return self._event(t, REJECTED, f"window refused: {problem}", r, normalized,
-                               cond if np.isfinite(cond) else float("nan"))
+        return accepted, problem, sweeps, excitation
+
+    def _apply_update(self, t: float, accepted: tuple[np.ndarray, np.ndarray, float], problem: str, sweeps: int,
+                      r: float, normalized: float, prefix: str = "") -> LearnerEvent:
         self.weights, self._value_of, cond = accepted  # (fresh arrays, never changed in place)
         self.iteration += 1
         self._detector.reset()
         self._set_gain()
+        self._accepted(t, self._K)
         note = f"; sweeps stopped: {problem}" if problem else ""
-        return self._event(t, UPDATE, f"fitted {sweeps} sweep(s), cond(Phi) = {cond:.3g}{note}", r, normalized,
-                           cond, sweeps=sweeps)
+        return self._event(t, UPDATE, f"{prefix}fitted {sweeps} sweep(s), cond(Phi) = {cond:.3g}{note}", r,
+                           normalized, cond, sweeps=sweeps)
 
     def _fit(self, Phi: np.ndarray, Psi: np.ndarray) -> tuple[np.ndarray, float, str]:
         """Least squares ``W = Φ̂⁺Ψ̂`` (eq. 27) with the robust acceptance checks (rule 3)."""
@@ -522,7 +612,7 @@ class GpiLearner(WindowedLearner):
             return self.weights, float("nan"), f"window cost {total:.3g} < min_window_cost = {c.min_window_cost:g}"
         W, cond, rank = least_squares(Phi, Psi)
         if rank < self.L or cond > c.cond_max:
-            return W, cond, f"cond(Phi) = {cond:.3g} > cond_max = {c.cond_max:g} (not enough excitation)"
+            return W, cond, f"cond(Phi) = {cond:.3g} > cond_max = {c.cond_max:g}{_NOT_EXCITED}"
         if not _finite(W):
             return W, cond, "non-finite weights"
         if not self._positive_definite(W):

@@ -34,6 +34,7 @@ from .basis import QuadraticBasis
 from .detection import ChangeDetector
 from .errors import ConfigError
 from .events import REJECTED, RESTART, UPDATE, LearnerEvent
+from .gpi import SUBINTERVAL
 from .probing import ProbingConfig
 from .validation import as_matrix, check_pd, check_psd, integer, positive
 from .windowing import RowBuffer, WindowedLearner, cumulative_by_group
@@ -46,7 +47,8 @@ class OffPolicyConfig:
     Attributes
     ----------
     T, n
-        Window length (s) and sub-intervals per window; ``n >= L + m n_x``.
+        Window length (s) and sub-intervals per window; ``n >= L + m n_x``. None (or 0):
+        ``n = max(40, 3 (L + m n_x))`` and ``T = n · 0.05 s`` (:data:`gpi_ros.core.gpi.SUBINTERVAL`).
     iterations, tol
         Policy iterations per window, and the relative gain change that ends them.
     cond_max
@@ -60,13 +62,18 @@ class OffPolicyConfig:
     excitation_min
         Smallest ``∫|u + Kx|² / ∫|Kx|²`` of a window that is fitted (see ``_excited``).
     probing
-        :class:`~gpi_ros.core.probing.ProbingConfig`.
+        :class:`~gpi_ros.core.probing.ProbingConfig` (default: ``when: auto``, switched on when a
+        window or an early fit fails the rank condition, off once the gain has converged).
     max_gap
         Longest step (s) treated as data (default ``T/n``).
+    eager, converge_tol, stall_windows
+        As for :class:`~gpi_ros.core.gpi.GpiConfig`: fit at every sub-interval end until the
+        first accepted fit after a (re)start; the gain agreement that ends a learning episode;
+        refused windows in a row after which the learner says it cannot learn.
     """
 
-    T: float = 2.0
-    n: int = 40
+    T: float | None = None
+    n: int | None = None
     iterations: int = 30
     tol: float = 1e-10
     cond_max: float = 1e10
@@ -79,11 +86,16 @@ class OffPolicyConfig:
     filter_tau: float = 0.0
     probing: ProbingConfig = field(default_factory=ProbingConfig)
     max_gap: float | None = None
+    eager: bool = True
+    converge_tol: float = 1e-3
+    stall_windows: int = 3
 
     def validated(self, unknowns: int) -> "OffPolicyConfig":
-        """Checked copy; raises :class:`ConfigError` naming the field."""
-        T = positive(self.T, "T")
-        n = integer(self.n, "n", minimum=1)
+        """Checked copy with the defaults' rules applied; raises :class:`ConfigError` naming the field."""
+        n = max(40, 3 * int(unknowns)) if not self.n else integer(self.n, "n", minimum=1)
+        T = n * SUBINTERVAL if not self.T else positive(self.T, "T")
+        if not isinstance(self.eager, (bool, np.bool_)):
+            raise ConfigError("eager", f"expected true or false, got {self.eager!r}")
         if n < unknowns:
             raise ConfigError("n", f"expected at least L + m*n_x = {unknowns} sub-intervals, got {n}")
         probing = self.probing if isinstance(self.probing, ProbingConfig) else ProbingConfig(**dict(self.probing))
@@ -96,6 +108,8 @@ class OffPolicyConfig:
                        memory=integer(self.memory, "memory", minimum=1), probing=probing.validated(),
                        excitation_min=positive(self.excitation_min, "excitation_min", allow_zero=True),
                        filter_tau=positive(self.filter_tau, "filter_tau", allow_zero=True),
+                       eager=bool(self.eager), converge_tol=positive(self.converge_tol, "converge_tol", allow_zero=True),
+                       stall_windows=integer(self.stall_windows, "stall_windows", minimum=1),
                        max_gap=T / n if self.max_gap is None else positive(self.max_gap, "max_gap"))
 
 
@@ -127,6 +141,7 @@ class OffPolicyLearner(WindowedLearner):
         super().__init__(n, m, self.config.T, self.config.n, self.config.max_gap, self.config.filter_tau,
                          self.config.probing)
         self.L, self.m = self.basis.L, m
+        self.converge_tol, self.stall_windows = self.config.converge_tol, self.config.stall_windows
         self._rows = RowBuffer(self.config.n * self.config.memory + 1, x_start=(n,), x_end=(n,),
                                phi_start=(self.L,), phi_end=(self.L,),
                                Ixx=(n, n), Iux=(m, n), Iuu=(m, m))
@@ -196,6 +211,11 @@ class OffPolicyLearner(WindowedLearner):
     def _finish_subinterval(self, t: float, x: np.ndarray, last: bool) -> tuple[list[LearnerEvent], bool]:
         phi = self.basis.features(x[None, :])[0]
         self._rows.close(x_end=x, phi_end=phi)
+        self._note_row_cost(float(np.sum(self.Q * self._rows.Ixx[self._rows.last])))
+        if self._fit is None and self.config.eager and not last and self._rows.count >= self._unknowns:
+            events = self._solve(t, self._rows.count, early=True)
+            if events:
+                return events, True
         if self._fit is not None:
             K_eval, z = self._fit
             row = np.array([self._rows.last])
@@ -210,19 +230,20 @@ class OffPolicyLearner(WindowedLearner):
                 P = self.basis.to_matrix(z[: self.L])
                 spread = sigma * float(np.linalg.norm(2.0 * np.stack((S.x_start[row[0]], S.x_end[row[0]])) @ P))
             if self._detector.update(eps, psi, spread):
-                return [self._restart(t, self._detector.reason(), abs(eps), self._detector.last_ratio)], True
+                return [self._restart(t, self._detector.reason(), abs(eps), self._detector.last_ratio,
+                                      keep=self._detector.above)], True
         if last:
-            event = self._decide(t)
-            return ([] if event is None else [event]), False
+            return self._decide(t), False
         self._rows.open(new_window=False, x_start=x, phi_start=phi)
         return [], False
 
-    def _restart(self, t: float, reason: str, residual: float, normalized: float) -> LearnerEvent:
-        self._rows.clear()
+    def _restart(self, t: float, reason: str, residual: float, normalized: float, keep: int = 0) -> LearnerEvent:
+        """Back to ``K0``; the ``keep`` newest rows (those that revealed the change) stay."""
+        self._rows.clear(keep=keep)
         self._K = self.K0.copy()
         self._fit = None
         self._detector.reset()
-        self.probing.restart(t)
+        self._episode_restart(t)
         return self._event(t, RESTART, reason, residual, normalized, float("nan"))
 
     def _event(self, t: float, kind: str, reason: str, residual: float, normalized: float, cond: float,
@@ -231,29 +252,43 @@ class OffPolicyLearner(WindowedLearner):
                             residual_normalized=normalized, cond_phi=cond, weights=self.weights.copy(),
                             gain=self._K.copy(), sweeps=sweeps)
 
-    def _excited(self) -> bool:
-        """Did the window's input differ from ``-Kx``? (``∫|u + Kx|² > excitation_min ∫|Kx|²``.)
+    def _excited(self, idx: slice | np.ndarray) -> bool:
+        """Did the input of rows ``idx`` differ from ``-Kx``? (``∫|u + Kx|² > excitation_min ∫|Kx|²``.)
 
         Under ``u = -Kx``, ``I_ux = -K I_xx`` (up to the zero-order hold's intra-step
         mismatch, relative size ``(ω dt)²``) and the equations cannot separate ``K_{k+1}``
         from ``W``: such windows serve change detection only and are not fitted.
         """
         S, K = self._rows, self._K
-        idx = S.indices(self._closed)
         Ixx, Iux, Iuu = S.Ixx[idx].sum(0), S.Iux[idx].sum(0), S.Iuu[idx].sum(0)
         off = np.trace(Iuu) + 2.0 * np.trace(K @ Iux.T) + np.trace(K @ Ixx @ K.T)
         return bool(off > self.config.excitation_min * max(np.trace(K @ Ixx @ K.T), np.finfo(float).tiny))
 
-    def _decide(self, t: float) -> LearnerEvent | None:
-        """Kleinman's iteration on the stored rows (all windows in memory)."""
-        if not self._excited():
-            return None
-        idx = self._rows.indices(self.config.n * self.config.memory)
+    def _decide(self, t: float) -> list[LearnerEvent]:
+        """Window end: Kleinman's iteration on the stored rows (all windows in memory)."""
+        if not self._excited(self._rows.indices(self._closed)):
+            self._not_excited(t, self.R)
+            stalled = self._refused(t, "the window's input is the policy's: no off-policy data "
+                                    "(rank condition)", True, self.iteration, self.weights, self._K)
+            return [] if stalled is None else [stalled]
+        return self._solve(t, self.config.n * self.config.memory, early=False)
+
+    @property
+    def _unknowns(self) -> int:
+        return self.L + self.m * self.n_states
+
+    def _solve(self, t: float, recent: int, early: bool) -> list[LearnerEvent]:
+        """Kleinman's iteration on the ``recent`` newest rows; an ``early`` refusal is silent."""
+        idx = self._rows.indices(recent)
+        if early and not self._excited(idx):
+            self._not_excited(t, self.R)
+            return []
         K = self._K
         accepted = None
         problem = ""
         iterations = 0
-        for _ in range(self.config.iterations):
+        excitation = False
+        for i in range(self.config.iterations):
             A, b = self._equations(K, idx)
             if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
                 problem = "non-finite data"
@@ -262,6 +297,7 @@ class OffPolicyLearner(WindowedLearner):
             cond = float(svals[0] / svals[-1]) if svals[-1] > 0 else float("inf")
             if rank < A.shape[1] or cond > self.config.cond_max:
                 problem = f"rank condition not met: cond = {cond:.3g} > cond_max = {self.config.cond_max:g}"
+                excitation = i == 0
                 break
             P = self.basis.to_matrix(z[: self.L])
             if not np.all(np.isfinite(z)) or np.min(np.linalg.eigvalsh(P)) <= 0.0:
@@ -273,17 +309,25 @@ class OffPolicyLearner(WindowedLearner):
             if np.linalg.norm(K_next - K) <= self.config.tol * np.linalg.norm(K_next):
                 break
             K = K_next
+        if excitation:
+            self._not_excited(t, self.R)
+        if early and (accepted is None or problem):  # only a finished iteration: no half-improved gain
+            return []
         if accepted is None:
-            return self._event(t, REJECTED, f"window refused: {problem}", float("nan"), float("nan"), float("nan"))
+            event = self._event(t, REJECTED, f"window refused: {problem}", float("nan"), float("nan"), float("nan"))
+            stalled = self._refused(t, problem, excitation, self.iteration, self.weights, self._K)
+            return [event] + ([] if stalled is None else [stalled])
         K_eval, z, K_next, cond = accepted
         self._fit = (K_eval.copy(), z.copy())
         self.weights = z[: self.L].copy()
         self._K = K_next.copy()
         self.iteration += 1
         self._detector.reset()
+        self._accepted(t, self._K)
         note = f"; stopped: {problem}" if problem else ""
-        return self._event(t, UPDATE, f"{iterations} policy iteration(s), cond = {cond:.3g}{note}",
-                           float("nan"), float("nan"), cond, sweeps=iterations)
+        prefix = f"early fit on {min(self._rows.count, recent)} rows: " if early else ""
+        return [self._event(t, UPDATE, f"{prefix}{iterations} policy iteration(s), cond = {cond:.3g}{note}",
+                            float("nan"), float("nan"), cond, sweeps=iterations)]
 
     def _on_interrupt(self, t: float, reason: str, reset_weights: bool) -> LearnerEvent:
         self._detector.reset()

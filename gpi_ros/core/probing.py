@@ -3,12 +3,33 @@
 Off-policy learning needs the data to excite every quadratic direction of the
 state and input (the rank condition of Jiang & Jiang 2012); a stabilizing linear
 feedback alone lets the fast modes die out and leaves the data rank-deficient.
-A probing signal ``e(t)`` keeps it exciting for ``duration`` seconds after each
-(re)start of learning.
+The robust GPI rows stay exact for any input, so a probing signal can excite the
+basis without biasing them.
+
+Two ways of switching the signal (``when``):
+
+``restart``
+    On for ``duration`` s after every (re)start of learning (the signal as in the
+    paper's off-policy experiments).
+``auto`` (default)
+    The learner switches it on when its data do not excite the basis (a fit refused
+    because ``cond`` exceeds ``cond_max``, or the off-policy rank condition fails)
+    and off once it has converged (two accepted updates in a row whose gains agree
+    to ``converge_tol``); ``duration`` caps the probing time per learning episode
+    (from the first switch-on after a (re)start; 0 = no cap).
+
+With ``scale: relative`` the amplitude is a fraction of the state's size in input units:
+the learner passes ``s = sqrt(max_l q_l / h / λ_max(R))`` (the largest state cost rate
+``x'Qx`` of its rows since the (re)start, as the input magnitude of the same cost) and
+each sine's peak is ``amplitude · s``, so the probing's cost rate is about
+``amplitude² · components / 2`` times the state's (1 % with the defaults 0.05 and 8
+components; it shows in J). Condition numbers are scale-free: the relative size, not the
+absolute one, decides the excitation.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -17,6 +38,8 @@ from .errors import ConfigError
 from .validation import choice, integer, positive
 
 KINDS = ("none", "sines", "random")
+WHEN = ("auto", "restart")
+SCALES = ("relative", "absolute")
 
 
 @dataclass(frozen=True)
@@ -30,21 +53,30 @@ class ProbingConfig:
         frequencies in ``[f_min, f_max]`` Hz and phases; ``"random"``: seeded Gaussian
         values held for ``hold`` s; ``"none"``.
     amplitude
-        Peak (sines, per component) or standard deviation (random) in input units.
+        Peak (sines, per component) or standard deviation (random): in input units with
+        ``scale: absolute``, as a fraction of the state's size ``s`` with ``scale: relative``
+        (module docstring).
     duration
-        Seconds of probing after every (re)start of learning; 0 = always on.
+        ``when: restart``: seconds of probing after every (re)start of learning (0 = always
+        on). ``when: auto``: the cap on probing seconds per learning episode (0 = no cap).
+    when
+        ``"auto"`` (the learner decides, module docstring) or ``"restart"``.
+    scale
+        ``"relative"`` (only with ``when: auto``) or ``"absolute"``.
     components, f_min, f_max, hold, seed
         See ``kind``.
     """
 
     kind: str = "sines"
     amplitude: float = 0.05
-    duration: float = 4.0
+    duration: float = 30.0
     components: int = 8
     f_min: float = 0.1
     f_max: float = 5.0
     hold: float = 0.05
     seed: int = 0
+    when: str = "auto"
+    scale: str = "relative"
 
     def validated(self) -> "ProbingConfig":
         """Checked copy; raises :class:`~gpi_ros.core.errors.ConfigError` naming the field."""
@@ -52,16 +84,30 @@ class ProbingConfig:
         f_max = positive(self.f_max, "probing.f_max")
         if f_max < f_min:
             raise ConfigError("probing.f_max", f"expected f_max >= f_min = {f_min:g}, got {f_max:g}")
+        when = choice(self.when, "probing.when", WHEN)
+        scale = choice(self.scale, "probing.scale", SCALES)
+        if scale == "relative" and when != "auto":
+            raise ConfigError("probing.scale", "relative amplitudes need when: auto (the learner sets the scale); "
+                              "use scale: absolute with when: restart")
         return replace(self, kind=choice(self.kind, "probing.kind", KINDS),
                        amplitude=positive(self.amplitude, "probing.amplitude", allow_zero=True),
                        duration=positive(self.duration, "probing.duration", allow_zero=True),
                        components=integer(self.components, "probing.components", minimum=1),
                        f_min=f_min, f_max=f_max, hold=positive(self.hold, "probing.hold"),
-                       seed=integer(self.seed, "probing.seed", minimum=0))
+                       seed=integer(self.seed, "probing.seed", minimum=0), when=when, scale=scale)
+
+    @property
+    def available(self) -> bool:
+        """True if this configuration can produce a signal at all."""
+        return self.kind != "none" and self.amplitude > 0
 
 
 class ProbingSignal:
-    """``e(t)`` of a :class:`ProbingConfig` for ``m`` inputs, switched on from ``start``."""
+    """``e(t)`` of a :class:`ProbingConfig` for ``m`` inputs.
+
+    ``when: restart``: on from :meth:`restart` for ``duration`` s. ``when: auto``: off until
+    :meth:`switch_on`, off again after :meth:`switch_off` or the cap.
+    """
 
     def __init__(self, config: ProbingConfig, m: int) -> None:
         self.config = config.validated()
@@ -72,22 +118,59 @@ class ProbingSignal:
         self._phase = rng.uniform(0, 2 * np.pi, size=(self.m, c.components))
         self._seed = c.seed
         self.start = 0.0
+        self.auto = c.when == "auto"
+        self._on = False
+        self._first_on: float | None = None  # first switch-on of this learning episode
+        self.on_since: float | None = None   # start of the current on-stretch
+        self._amplitude = c.amplitude if c.scale == "absolute" else 0.0
 
     def restart(self, t: float) -> None:
-        """Probe again for ``duration`` seconds from time ``t``."""
+        """A new learning episode from ``t``: probe for ``duration`` s (``restart``), or wait
+        for :meth:`switch_on` with a fresh cap (``auto``)."""
         self.start = float(t)
+        self._on = False
+        self._first_on = self.on_since = None
+
+    def switch_on(self, t: float, scale: float) -> bool:
+        """``auto``: the data do not excite the basis: probe from ``t`` (``scale``: the state's
+        size ``s`` in input units, used with ``scale: relative``). Returns True if it is on."""
+        if not self.auto or not self.config.available or self.capped(t):
+            return False
+        if not self._on:
+            self._on, self.on_since = True, float(t)
+            if self._first_on is None:
+                self._first_on = float(t)
+            if self.config.scale == "relative":
+                self._amplitude = self.config.amplitude * float(scale)
+        return self.active(t)
+
+    def switch_off(self, t: float) -> None:
+        """``auto``: the learner has converged: stop probing."""
+        if self.auto:
+            self._on = False
+            self.on_since = None
+
+    def capped(self, t: float) -> bool:
+        """``auto``: the episode's probing time (``duration``) is used up."""
+        c = self.config
+        return self.auto and c.duration > 0 and self._first_on is not None and t >= self._first_on + c.duration
 
     def active(self, t: float) -> bool:
         """True while the signal is on at ``t``."""
         c = self.config
-        return c.kind != "none" and c.amplitude > 0 and (c.duration == 0 or self.start <= t < self.start + c.duration)
+        if not c.available:
+            return False
+        if self.auto:
+            return self._on and not self.capped(t) and self._amplitude > 0
+        return c.duration == 0 or self.start <= t < self.start + c.duration
 
     def __call__(self, t: float) -> np.ndarray:
         """``e(t)``, shape ``(m,)`` (zeros when off)."""
         if not self.active(t):
             return np.zeros(self.m)
         c = self.config
+        a = self._amplitude
         if c.kind == "sines":
-            return c.amplitude * np.sin(self._freq * t + self._phase).sum(axis=1)
-        slot = int(np.floor(t / c.hold + 1e-9))  # deterministic in t: same value for every call in a slot
-        return c.amplitude * np.random.default_rng([self._seed, slot]).standard_normal(self.m)
+            return a * np.sin(self._freq * t + self._phase).sum(axis=1)
+        slot = int(math.floor(t / c.hold + 1e-9))  # deterministic in t: same value for every call in a slot
+        return a * np.random.default_rng([self._seed, slot]).standard_normal(self.m)

@@ -20,7 +20,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from .detection import NoiseEstimator
-from .events import LearnerEvent
+from .events import STALLED, LearnerEvent
 from .prefilter import Prefilter
 from .probing import ProbingConfig, ProbingSignal
 
@@ -58,6 +58,14 @@ class WindowedLearner(ABC):
         self._closed = 0
         self._next_boundary = -np.inf
         self.noise = NoiseEstimator()
+        self.converge_tol = 1e-3
+        self.stall_windows = 3
+        self.learning = True          # no converged estimate since the last (re)start
+        self._last_accepted_gain: np.ndarray | None = None
+        self._refused_in_row = 0
+        self._stall_said = False
+        self._q_rate_max = 0.0        # largest x'Qx rate of the rows since the (re)start
+        self.stalled_reason = ""      # non-empty while the learner has said it cannot learn
 
     # ------------------------------------------------------------------ public
     @property
@@ -136,6 +144,89 @@ class WindowedLearner(ABC):
         With ``reset_weights`` the learner also returns to its stabilizing initial weights.
         """
         return self._interrupt(t, reason, reset_weights)
+
+    # ------------------------------------------------------- learning episodes
+    # An episode runs from the start or a restart until two accepted updates in a row give
+    # gains that agree to ``converge_tol`` (relative, Frobenius) or the learner halts. The
+    # excitation is managed over it (``probing.when: auto``): a fit refused because the data
+    # do not excite the basis switches probing on; the end of the episode switches it off.
+    def _probing_scale(self, R: np.ndarray) -> float:
+        """The state's size in input units, ``s = sqrt(max_l q_l/h / λ_max(R))`` (probing module)."""
+        return float(np.sqrt(self._q_rate_max / max(float(np.max(np.linalg.eigvalsh(R))), 1e-300)))
+
+    def _note_row_cost(self, q_row: float) -> None:
+        """Track the largest state cost rate ``q_l / h`` of the episode (for the probing scale)."""
+        if np.isfinite(q_row):
+            self._q_rate_max = max(self._q_rate_max, q_row / self.h)
+
+    def _episode_restart(self, t: float) -> None:
+        """A new learning episode (start or restart): probing re-armed, counters cleared."""
+        self.learning = True
+        self._last_accepted_gain = None
+        self._refused_in_row = 0
+        self._stall_said = False
+        self.stalled_reason = ""
+        self._q_rate_max = 0.0
+        self.probing.restart(t)
+
+    def _not_excited(self, t: float, R: np.ndarray) -> None:
+        """A fit was refused because the data do not excite the basis: probe (``auto``)."""
+        if self.learning:
+            self.probing.switch_on(t, self._probing_scale(R))
+
+    def _accepted(self, t: float, K: np.ndarray | None, converged: bool = False) -> None:
+        """An update was accepted with gain ``K``; the episode ends when it repeats the last one."""
+        self._refused_in_row = 0
+        self.stalled_reason = ""
+        previous = self._last_accepted_gain
+        self._last_accepted_gain = None if K is None else np.array(K, float)
+        if converged or (K is not None and previous is not None
+                         and np.linalg.norm(K - previous) <= self.converge_tol * np.linalg.norm(K)):
+            self.learning = False
+            self.probing.switch_off(t)
+
+    def _halted(self, t: float) -> None:
+        """Policy iteration converged (halt): the episode ends."""
+        self._refused_in_row = 0
+        self.learning = False
+        self.probing.switch_off(t)
+
+    def _refused(self, t: float, problem: str, excitation: bool, iteration: int, weights: np.ndarray,
+                 gain: np.ndarray | None) -> LearnerEvent | None:
+        """A window was refused while ``learning``: after ``stall_windows`` in a row with no help
+        left (probing unavailable, capped, or on for all of them) say once that it cannot learn.
+
+        Returns the ``stalled`` event, or None.
+        """
+        if not self.learning:
+            return None
+        self._refused_in_row += 1
+        if self._stall_said or self._refused_in_row < self.stall_windows:
+            return None
+        p = self.probing
+        if excitation:
+            if not p.config.available:
+                help_text = ("the data do not excite the basis and probing is off: set probing "
+                             "(e.g. probing: {kind: sines}) or a longer T")
+            elif p.capped(t):
+                help_text = (f"probing capped at probing.duration = {p.config.duration:g} s: raise probing.duration "
+                             "(0 = no cap) or probing.amplitude")
+            elif p.on_since is not None and t - p.on_since >= self.stall_windows * self.T - 1e-9:
+                help_text = (f"probing on for {t - p.on_since:.3g} s is not enough: raise probing.amplitude "
+                             f"(now {p.config.amplitude:g}, {p.config.scale}) or T")
+            elif not p.auto:
+                help_text = "probing (when: restart) is off now: set probing.when: auto or a longer probing.duration"
+            else:
+                return None  # probing was just switched on: give it the windows
+        else:
+            help_text = ("check initial_gain/W0 (the evaluated policy must stabilize the plant) or, for a noisy "
+                         "sensor, filter_tau, memory and noise_floor")
+        self._stall_said = True
+        self.stalled_reason = (f"cannot learn: {self._refused_in_row} windows in a row refused (last: {problem}); "
+                               f"{help_text}")
+        return LearnerEvent(t=t, iteration=iteration, kind=STALLED, reason=self.stalled_reason,
+                            residual=float("nan"), residual_normalized=float("nan"), cond_phi=float("nan"),
+                            weights=weights.copy(), gain=None if gain is None else gain.copy())
 
     # ------------------------------------------------------------------ hooks
     @abstractmethod
@@ -267,9 +358,9 @@ class RowBuffer:
         self.count = min(self.count + 1, self.capacity)
         self.ptr = (self.ptr + 1) % self.capacity
 
-    def clear(self) -> None:
-        """Forget every committed row (the dynamics changed)."""
-        self.count = 0
+    def clear(self, keep: int = 0) -> None:
+        """Forget every committed row but the ``keep`` newest (the dynamics changed)."""
+        self.count = min(max(int(keep), 0), self.count)
 
     def indices(self, recent: int | None = None) -> slice | np.ndarray:
         """Index of the ``recent`` last committed rows (all if None), oldest first.
