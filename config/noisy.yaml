@@ -26,7 +26,7 @@ sensor:
   seed: 1
 controllers:
   # robust GPI for noisy data (docs/algorithm.md, "Sensor noise"): prefilter (tau = 0.1 s) on
-  # states and inputs, probing for 12 s after every (re)start, 6 windows of memory, detection
+  # states and inputs, probing for 12 s after every (re)start (fits at window ends only), 6 windows of memory, detection
   # at a 30 % residual on 3 sub-intervals in a row, sweeps stop at a 1 % value rise
   gpi:
     type: gpi
@@ -40,7 +40,9 @@ controllers:
     memory: 6
     monotone_tol: 0.01
     filter_tau: 0.1
-    probing: {kind: sines, amplitude: 0.2, duration: 12.0, components: 8, f_min: 0.1, f_max: 5.0, seed: 1}
+    eager: false
+    probing: {kind: sines, amplitude: 0.2, duration: 12.0, components: 8, f_min: 0.1, f_max: 5.0, seed: 1,
+              when: restart, scale: absolute}
     W0: [0, 0, 0, 0, 0, 0, 0, 0, 0, 4]
   lqr:
     type: lqr

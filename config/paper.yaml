@@ -20,7 +20,8 @@ events:
     set: {k3: 0.3}
     reset_state: true
 controllers:
-  # the project's learner with the paper's settings (delta1, delta2 normalized; docs/algorithm.md)
+  # the project's learner with the paper's settings (delta1, delta2 normalized; docs/algorithm.md):
+  # one improvement per window, fits at window ends only, no probing
   gpi:
     type: gpi
     mode: robust
@@ -28,6 +29,9 @@ controllers:
     n: 30
     delta1: 1.0e-10
     delta2: 1.0
+    sweeps: 1
+    eager: false
+    probing: {kind: none}
     W0: [0, 0, 0, 0, 0, 0, 0, 0, 0, 4]
   # the literal algorithm of section 4.3, for comparison
   gpi_paper:
@@ -45,12 +49,14 @@ controllers:
   damping:
     type: linear
     K: [[0.0, 0.0, 0.0, 4.0]]
-  # off-policy integral RL (Jiang & Jiang 2012): knows neither A nor B; probes for 4 s
-  # after every (re)start, then runs its learned gain
+  # off-policy integral RL (Jiang & Jiang 2012): knows neither A nor B; probes 0.05 N for 4 s
+  # after every (re)start, then runs its learned gain; fits at window ends only
   offpolicy:
     type: offpolicy
     T: 2.0
     n: 40
     delta2: 0.1
+    eager: false
     initial_gain: [[0.0, 0.0, 0.0, 4.0]]
-    probing: {kind: sines, amplitude: 0.05, duration: 4.0, components: 8, f_min: 0.1, f_max: 5.0, seed: 1}
+    probing: {kind: sines, amplitude: 0.05, duration: 4.0, components: 8, f_min: 0.1, f_max: 5.0, seed: 1,
+              when: restart, scale: absolute}

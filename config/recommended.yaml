@@ -1,4 +1,4 @@
-# The seed paper's experiment (section 5) with the project's recommended learner settings.
+# The seed paper's experiment (section 5) with the project's recommended learner settings (the defaults).
 # Plant, cost, x0 and damage are those of config/paper.yaml:
 # eq. (28)-(31): k1 = k2 = 1 N/m, k3 = 30 N/m, m1 = m2 = 1 kg, force on mass 2, Q = I, R = 1,
 # x0 = [0.1, 0, 0, 0]; at t = 30 s k3 drops to 0.3 N/m and the state is reset to x0.
@@ -20,19 +20,27 @@ events:
     set: {k3: 0.3}
     reset_state: true
 controllers:
-  # robust GPI, recommended settings (docs/algorithm.md explains each choice):
-  # shorter windows (3.3 s still cover the slow mode's excitation after a restart),
-  # policy-improvement sweeps on each window, detection at 10 % normalized residual.
+  # robust GPI with the defaults (docs/algorithm.md, "Defaults that learn"): only B and a
+  # stabilizing W0 given; T = n * 0.05 s = 1.5 s, n = max(30, 3 L) = 30, 20 sweeps,
+  # delta2 = 0.1 on 2 sub-intervals, early fits until the first update after a (re)start,
+  # probing (8 sines, 0.05 of the state's size) switched on while the data do not excite
+  # the basis and off once two updates agree
   gpi:
     type: gpi
-    mode: robust
+    W0: [0, 0, 0, 0, 0, 0, 0, 0, 0, 4]
+  # off-policy learner with the defaults: knows neither A nor B (T = 2 s, n = 40)
+  offpolicy:
+    type: offpolicy
+    initial_gain: [[0.0, 0.0, 0.0, 4.0]]
+  # the previous recommendation: T = 3.3 s, 20 sweeps, no probing, fits at window ends only
+  gpi_windows:
+    type: gpi
     T: 3.3
     n: 30
-    delta1: 1.0e-10
     delta2: 0.1
-    detect_consecutive: 2
     sweeps: 20
-    cond_max: 1.0e8
+    eager: false
+    probing: {kind: none}
     W0: [0, 0, 0, 0, 0, 0, 0, 0, 0, 4]
   lqr:
     type: lqr

@@ -43,6 +43,9 @@ def format_table(summary: dict) -> str:
     widths = [max(len(str(r[i])) for r in [heads] + rows) for i in range(len(heads))]
     lines = ["  ".join(h.ljust(w) for h, w in zip(heads, widths)), "  ".join("-" * w for w in widths)]
     lines += ["  ".join(str(v).ljust(w) for v, w in zip(r, widths)) for r in rows]
+    for name, c in summary["controllers"].items():  # a learner that cannot learn says so
+        for notice in c.get("stalled") or []:
+            lines.append(f"NOTE {name} at t = {notice['t']:.3g} s: {notice['reason']}")
     return "\n".join(lines)
 
 

@@ -244,7 +244,8 @@ def _controller_node(scenario: Scenario, spec, ns: str) -> NodeSpec:
             if key in opts and key not in ("max_gap", "probing"):
                 value = opts[key]
                 default = getattr(GpiConfig(), key)
-                params[f"learner.{key}"] = float(value) if isinstance(default, float) else value
+                is_float = isinstance(default, float) or key in ("T", "delta2")  # (None: a rule's default)
+                params[f"learner.{key}"] = float(value) if is_float else value
         params.update(_probing_parameters(opts))
         return NodeSpec("gpi_controller", ns, spec.name, params)
     if spec.type == "offpolicy":
@@ -253,7 +254,8 @@ def _controller_node(scenario: Scenario, spec, ns: str) -> NodeSpec:
         defaults = OffPolicyConfig()
         for key in OffPolicyConfig.__dataclass_fields__:
             if key in opts and key not in ("max_gap", "probing"):
-                params[f"learner.{key}"] = float(opts[key]) if isinstance(getattr(defaults, key), float) else opts[key]
+                is_float = isinstance(getattr(defaults, key), float) or key == "T"  # (None: the rule's default)
+                params[f"learner.{key}"] = float(opts[key]) if is_float else opts[key]
         params.update(_probing_parameters(opts))
         return NodeSpec("gpi_controller", ns, spec.name, params)
     params = {"name": spec.name, "cost.q": _flat(weight_matrix(opts.get("Q", scenario.Q.tolist()), "Q", n)),

@@ -95,7 +95,8 @@ def test_one_sweep_per_window_follows_kleinman(n, m, seed):
               for k, v in zip(range(1, windows), rng.normal(size=(windows - 1, n)))]
     scenario = linear_scenario(A, B, x0 / np.linalg.norm(x0), duration=4.0 * windows,
                                controller={"type": "gpi", "mode": "robust", "T": 3.9, "n": 3 * L,
-                                           "sweeps": 1, "W0": [0.0] * L}, events=resets)
+                                           "sweeps": 1, "eager": False, "probing": {"kind": "none"},
+                                           "W0": [0.0] * L}, events=resets)
     traj = run_scenario(scenario)["gpi"]
     updates = [e for e in traj.events if e.kind != "rejected" or "reset" not in e.reason]
     assert [e.kind for e in updates] == [UPDATE] * windows
@@ -124,7 +125,8 @@ def test_memory_one_fits_only_the_window_just_finished():
     B = np.array([[0.0], [1.0]])
     scenario = linear_scenario(A1, B, [1.0, 0.5], duration=8.0,
                                controller={"type": "gpi", "T": 4.0, "n": 20, "sweeps": 1, "delta2": 1e9,
-                                           "memory": 1, "W0": [0.0, 0.0, 0.0]},
+                                           "memory": 1, "eager": False, "probing": {"kind": "none"},
+                                           "W0": [0.0, 0.0, 0.0]},
                                events=[{"t": 4.0, "set": {"A[2,1]": -6.0, "A[2,2]": -0.2}}])
     A2 = np.array([[0.0, 1.0], [-6.0, -0.2]])
     traj = run_scenario(scenario)["gpi"]
@@ -286,13 +288,15 @@ def test_nonlinear_vrabie_lewis_example_converges_to_hjb_solution():
 
 # ------------------------------------------------------------------------ validation
 @pytest.mark.parametrize("kwargs,field", [
-    ({"T": 0.0}, "T"),
-    ({"T": -1.0}, "T"),
+    ({"T": -1.0}, "T"),         # (T = 0 or None: the default rule)
     ({"T": float("nan")}, "T"),
     ({"n": 9}, "n"),           # L = 10 for n = 4 states
     ({"n": 2.5}, "n"),
     ({"delta1": 1.0, "delta2": 0.5}, "delta2"),
-    ({"delta2": 0.0}, "delta2"),
+    ({"delta2": -0.5}, "delta2"),
+    ({"eager": "yes"}, "eager"),
+    ({"stall_windows": 0}, "stall_windows"),
+    ({"probing": {"scale": "relative", "when": "restart"}}, "probing.scale"),
     ({"mode": "fast"}, "mode"),
     ({"sweeps": 0}, "sweeps"),
     ({"cond_max": -1.0}, "cond_max"),

@@ -66,8 +66,10 @@ def test_learned_gain_equals_care_gain_on_random_systems(n, m, seed):
     # exact data up to the trapezoid on x x': O((w dt)^2) with the fastest closed-loop pole w ~ 16 rad/s,
     # at 20 kHz ~ 5e-8 relative, amplified by cond ~ 3e6 of a 4 s window; probing on all the time
     config = OffPolicyConfig(T=4.0, n=3 * (L + m * n), iterations=50, tol=1e-13, cond_max=1e12, delta2=1e9,
+                             eager=False,
                              probing=ProbingConfig(kind="sines", amplitude=0.3, duration=0.0, components=6,
-                                                   f_min=0.2, f_max=3.0, seed=seed))
+                                                   f_min=0.2, f_max=3.0, seed=seed, when="restart",
+                                                   scale="absolute"))
     learner = OffPolicyLearner(n, m, Q, R, K0, config)
     events = one_window(learner, LinearPlant(A, B), rng.normal(size=n), 20000.0)
     assert [e.kind for e in events] == ["update"]
@@ -76,14 +78,17 @@ def test_learned_gain_equals_care_gain_on_random_systems(n, m, seed):
     assert events[0].sweeps > 2  # Kleinman iterations on the batch, not a one-shot fit
 
 
-def test_windows_without_probing_are_not_fitted():
-    # u = -Kx exactly makes I_ux = -K I_xx: the equations are rank deficient, so no fit is attempted
+def test_windows_without_probing_are_not_fitted_and_the_learner_says_so_once():
+    # u = -Kx exactly makes I_ux = -K I_xx: the equations are rank deficient, so no fit is attempted;
+    # after stall_windows = 3 such windows with probing off the learner says once that it cannot learn
     rng = np.random.default_rng(7)
     A, B, K0 = random_stabilizable(2, 1, rng)
     learner = OffPolicyLearner(2, 1, np.eye(2), np.eye(1), K0,
                                OffPolicyConfig(T=1.0, n=20, delta2=1e9, probing=ProbingConfig(kind="none")))
-    events = run_learner(learner, LinearPlant(A, B), np.array([1.0, -1.0]), 3.0, 1000.0, np.eye(2), np.eye(1))
-    assert events == []
+    events = run_learner(learner, LinearPlant(A, B), np.array([1.0, -1.0]), 6.0, 1000.0, np.eye(2), np.eye(1))
+    assert [(e.kind, e.t) for e in events] == [("stalled", pytest.approx(3.0))]
+    assert "probing is off" in events[0].reason and "probing: {kind: sines}" in events[0].reason
+    assert learner.stalled_reason == events[0].reason
     np.testing.assert_array_equal(learner.policy_gain, K0)
 
 
@@ -111,7 +116,7 @@ def test_offpolicy_is_deterministic():
     assert [(e.t, e.kind) for e in a.events] == [(e.t, e.kind) for e in b.events]
 
 
-@pytest.mark.parametrize("field, value", [("T", 0.0), ("n", 3), ("iterations", 0), ("delta2", -1.0)])
+@pytest.mark.parametrize("field, value", [("T", -1.0), ("n", 3), ("iterations", 0), ("delta2", -1.0)])
 def test_bad_config_is_rejected(field, value):
     from gpi_ros.core.errors import ConfigError
 

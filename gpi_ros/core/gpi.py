@@ -121,6 +121,7 @@ class GpiConfig:
     delta2
         Restart threshold. ``paper``: on the window's ``||ε||`` (default 1, the paper's);
         ``robust``: on each sub-interval's ``|ε_l| / (Ψ̂_l + noise_floor)`` (default 0.1).
+        None (or 0): the mode's default.
     mode
         ``"paper"`` or ``"robust"`` (see the module docstring).
     sweeps
@@ -203,7 +204,7 @@ class GpiConfig:
             raise ConfigError("n", f"expected at least L = {L} sub-intervals (one equation per weight), got {n}")
         T = (6.6 if paper else n * SUBINTERVAL) if not self.T else positive(self.T, "T")
         delta1 = positive(self.delta1, "delta1", allow_zero=True)
-        delta2 = (1.0 if paper else 0.1) if self.delta2 is None else positive(self.delta2, "delta2")
+        delta2 = (1.0 if paper else 0.1) if not self.delta2 else positive(self.delta2, "delta2")
         if delta2 < delta1:
             raise ConfigError("delta2", f"expected delta2 >= delta1 = {delta1:g}, got {delta2:g}")
         max_gap = T / n if self.max_gap is None else positive(self.max_gap, "max_gap")

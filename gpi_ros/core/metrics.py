@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .events import RESTART
+from .events import RESTART, STALLED
 from .lqr import is_hurwitz, lqr
 from .runner import Trajectory
 from .scenario import Scenario
@@ -84,6 +84,7 @@ def summarize_trajectory(traj: Trajectory, phases: list[Phase], Q: np.ndarray, R
         "detection_delay_s": delays,
         "final_gain": None if traj.final_gain is None else traj.final_gain.tolist(),
         "final_P": None if traj.final_P is None else traj.final_P.tolist(),
+        "stalled": [{"t": e.t, "reason": e.reason} for e in traj.events if e.kind == STALLED],
         "events": [{"t": e.t, "kind": e.kind, "residual": _finite_or_none(e.residual),
                     "residual_normalized": _finite_or_none(e.residual_normalized),
                     "cond_phi": _finite_or_none(e.cond_phi), "reason": e.reason} for e in traj.events],

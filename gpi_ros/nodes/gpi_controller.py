@@ -38,10 +38,10 @@ from gpi_ros_interfaces.msg import ForceCommand, GpiStatus, PlantState
 FLAG_STATE_RESET = PlantState.FLAG_STATE_RESET
 _DEFAULTS = GpiConfig()
 LEARNER_PARAMS = {
-    "T": (_DEFAULTS.T, "window length T (s): weights re-fitted every T (paper 6.6)"),
-    "n": (_DEFAULTS.n, "sub-intervals per window, >= L = n_x(n_x+1)/2 (paper 30)"),
+    "T": (0.0, "window length T (s): weights re-fitted every T (paper 6.6); 0: T = n * 0.05 s (paper mode 6.6)"),
+    "n": (0, "sub-intervals per window, >= L = n_x(n_x+1)/2; 0: max(30, 3 L) (paper mode 30)"),
     "delta1": (_DEFAULTS.delta1, "halt threshold (paper 1e-10; robust: normalized)"),
-    "delta2": (_DEFAULTS.delta2, "restart threshold (paper 1; robust: normalized per sub-interval)"),
+    "delta2": (0.0, "restart threshold (robust: normalized per sub-interval); 0: 0.1 robust, 1 paper mode"),
     "mode": (_DEFAULTS.mode, "paper (literal sec. 4.3) or robust (docs/algorithm.md)"),
     "sweeps": (_DEFAULTS.sweeps, "robust: policy-improvement sweeps per window"),
     "sweep_tol": (_DEFAULTS.sweep_tol, "robust: relative weight change that ends the sweeps"),
@@ -55,11 +55,14 @@ LEARNER_PARAMS = {
     "filter_tau": (_DEFAULTS.filter_tau, "robust: data prefilter time constant (s), 0 = off"),
     "gain_growth_max": (_DEFAULTS.gain_growth_max, "robust: largest accepted gain growth of an update"),
     "monotone_tol": (_DEFAULTS.monotone_tol, "robust: largest relative value rise between sweeps"),
+    "eager": (_DEFAULTS.eager, "robust: fit at every sub-interval end until the first update after a (re)start"),
+    "converge_tol": (_DEFAULTS.converge_tol, "robust: gain agreement of two updates that ends learning (probing off)"),
+    "stall_windows": (_DEFAULTS.stall_windows, "robust: refused windows in a row before 'cannot learn' is said"),
 }
 _OFF = OffPolicyConfig()
 OFFPOLICY_PARAMS = {
-    "T": (_OFF.T, "window length T (s)"),
-    "n": (_OFF.n, "sub-intervals per window, >= L + m*n_x"),
+    "T": (0.0, "window length T (s); 0: T = n * 0.05 s"),
+    "n": (0, "sub-intervals per window, >= L + m*n_x; 0: max(40, 3 (L + m*n_x))"),
     "iterations": (_OFF.iterations, "policy iterations per window"),
     "tol": (_OFF.tol, "relative gain change that ends the iterations"),
     "cond_max": (_OFF.cond_max, "largest accepted condition number (rank condition)"),
@@ -70,6 +73,9 @@ OFFPOLICY_PARAMS = {
     "excitation_min": (_OFF.excitation_min, "smallest off-policy input energy ratio of a fitted window"),
     "noise_sigmas": (_OFF.noise_sigmas, "noise spreads added to the detection normalizer"),
     "filter_tau": (_OFF.filter_tau, "data prefilter time constant (s), 0 = off"),
+    "eager": (_OFF.eager, "fit at every sub-interval end until the first update after a (re)start"),
+    "converge_tol": (_OFF.converge_tol, "gain agreement of two updates that ends learning (probing off)"),
+    "stall_windows": (_OFF.stall_windows, "refused windows in a row before 'cannot learn' is said"),
 }
 _PROBE = ProbingConfig()
 PROBING_PARAMS = {name: (getattr(_PROBE, name), f"probing: {name}") for name in ProbingConfig.__dataclass_fields__}
@@ -138,7 +144,8 @@ class GpiControllerNode(Node):
         self._paused = False
         self.bad_messages = 0
         self.get_logger().info(f"gpi_controller {self.name!r}: {self.learner_type} learner, "
-                               f"T={self.learner.config.T:g} n={self.learner.config.n}")
+                               f"T={self.learner.config.T:g} n={self.learner.config.n}, probing "
+                               f"{self.learner.config.probing.kind} ({self.learner.config.probing.when})")
 
     def _make_learner(self, options: dict):
         if self.learner_type == "gpi":
@@ -177,6 +184,8 @@ class GpiControllerNode(Node):
         cmd.u = u_next.tolist()
         self.command_pub.publish(cmd)
         for event in events:  # after the command: diagnostics never delay control
+            if event.kind == GpiStatus.EVENT_STALLED:  # said once per learning episode by the learner
+                self.get_logger().warning(f"{self.name}: {event.reason}")
             if event.kind == "update" and self.weights_file and self.learner_type == "gpi":
                 save_weights(self.weights_file, event)  # saved before it is announced
             self._publish_status(msg, event.kind, event)
@@ -196,6 +205,8 @@ class GpiControllerNode(Node):
                                       else float(event.residual_normalized))
         status.cond_phi = math.nan if event is None else float(event.cond_phi)
         status.weights = self.learner.weights.tolist()
+        status.notice = self.learner.stalled_reason
+        status.probing = bool(self.learner.probing_active)
         gain = self.learner.policy_gain
         if gain is not None:
             status.gain = gain.ravel().tolist()

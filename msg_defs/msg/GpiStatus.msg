@@ -17,6 +17,7 @@ string EVENT_HALT=halt          # residual below delta1: weights kept
 string EVENT_RESTART=restart    # change detected: weights reset to the stabilizing W0
 string EVENT_REJECTED=rejected  # window refused (excitation, definiteness, finiteness)
 string EVENT_STATUS=status      # periodic report, nothing happened
+string EVENT_STALLED=stalled    # the learner cannot learn with its settings (said once per episode)
 
 # Human-readable reason for the event (e.g. "cond(Phi)=3e9 > 1e8").
 string reason
@@ -34,3 +35,11 @@ float64[] weights
 float64[] gain
 uint32 gain_rows
 uint32 gain_cols
+
+# Non-empty while the learner cannot learn (windows refused in a row while learning, with
+# probing off, capped or not enough): why, and the setting that would help. Cleared by the
+# next accepted update or restart. The same text is the reason of the EVENT_STALLED message.
+string notice
+
+# True while the learner adds its probing signal to the command.
+bool probing
