@@ -35,6 +35,9 @@
     learner.delta1: 1.0e-10
     learner.delta2: 1.0
     learner.mode: robust
+    learner.sweeps: 1
+    learner.eager: false
+    learner.probing.kind: none
 /lqr/plant_sim:
   ros__parameters:
     rate_hz: 1000.0
