@@ -74,7 +74,7 @@ from .events import HALT, REJECTED, RESTART, UPDATE, LearnerEvent
 from .probing import ProbingConfig
 from .validation import as_matrix, as_vector, check_pd, check_psd, choice, integer, positive
 from .detection import ChangeDetector
-from .windowing import RowBuffer, WindowedLearner, cumulative_by_group
+from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
 
 MODES = ("paper", "robust")
 #: Sub-interval length (s) of the default rule ``T = n · SUBINTERVAL``: detection decides every
@@ -91,6 +91,7 @@ def default_subintervals(unknowns: int) -> int:
     return max(30, 3 * int(unknowns))
 _TINY = float(np.finfo(float).tiny)
 _NOT_EXCITED = " (not enough excitation)"
+_IMPLAUSIBLE = "implausible"
 _EPS = float(np.finfo(float).eps)
 
 
@@ -120,7 +121,7 @@ class GpiConfig:
         ``||ε|| / ||Ψ̂||``.
     delta2
         Restart threshold. ``paper``: on the window's ``||ε||`` (default 1, the paper's);
-        ``robust``: on each sub-interval's ``|ε_l| / (Ψ̂_l + noise_floor)`` (default 0.1).
+        ``robust``: on each sub-interval's ``|ε_l| / (Ψ̂_l + noise_floor)`` (default 0.05).
         None (or 0): the mode's default.
     mode
         ``"paper"`` or ``"robust"`` (see the module docstring).
@@ -156,7 +157,9 @@ class GpiConfig:
         ``_Statistics.rows``); False: the paper's consecutive sub-interval rows.
     memory
         Windows of rows the robust fit uses (the newest ``memory * n`` sub-intervals since
-        the last restart); 1 = only the window just finished, as in the paper.
+        the last restart); 1 = only the window just finished, as in the paper. Until the first
+        accepted update after a (re)start the robust fit uses up to ``max(memory, 4)`` windows
+        of rows since the (re)start (:data:`~gpi_ros.core.windowing.LEARN_WINDOWS`).
     max_gap
         Longest step (s) treated as data; longer ones drop the window (default ``T/n``).
     eager
@@ -204,7 +207,7 @@ class GpiConfig:
             raise ConfigError("n", f"expected at least L = {L} sub-intervals (one equation per weight), got {n}")
         T = (6.6 if paper else n * SUBINTERVAL) if not self.T else positive(self.T, "T")
         delta1 = positive(self.delta1, "delta1", allow_zero=True)
-        delta2 = (1.0 if paper else 0.1) if not self.delta2 else positive(self.delta2, "delta2")
+        delta2 = (1.0 if paper else 0.05) if not self.delta2 else positive(self.delta2, "delta2")
         if delta2 < delta1:
             raise ConfigError("delta2", f"expected delta2 >= delta1 = {delta1:g}, got {delta2:g}")
         max_gap = T / n if self.max_gap is None else positive(self.max_gap, "max_gap")
@@ -307,9 +310,11 @@ class GpiLearner(WindowedLearner):
                        if self._linear else None)
         memory = 1 if self.config.mode == "paper" else self.config.memory
         self._fit_rows = self.config.n * memory  # rows a fit uses: the last `memory` windows
+        # while learning without an estimate (robust): up to LEARN_WINDOWS windows since the (re)start
+        self._learn_rows = self.config.n * (memory if self.config.mode == "paper" else max(memory, LEARN_WINDOWS))
         # per-sub-interval integrals (module docstring); committed rows stay valid data for
         # evaluating any policy until the dynamics change, so a fit may use several windows
-        self._stats = RowBuffer(self.config.n * memory + 1, x_start=(n,), x_end=(n,), phi_start=(L,), phi_end=(L,),
+        self._stats = RowBuffer(self._learn_rows + 1, x_start=(n,), x_end=(n,), phi_start=(L,), phi_end=(L,),
                                 phi_own=(L,), psi_own=(),
                                 q=(), uRu=(),
                                 Du=(L,), DD=(L, L))
@@ -470,13 +475,13 @@ class GpiLearner(WindowedLearner):
 
         A refusal is silent (it is not a window); one for lack of excitation switches probing on.
         """
-        accepted, problem, sweeps, excitation = self._sweep_fit(self.weights, None, self._stats.count)
+        accepted, problem, sweeps, excitation = self._sweep_fit(self.weights, None, self._learn_rows)
         if excitation:
             self._not_excited(t, self.R)
         if accepted is None or problem:  # only a finished sweep sequence: no half-improved policy
             return None
         return self._apply_update(t, accepted, problem, sweeps, float("nan"), float("nan"),
-                                  prefix=f"early fit on {min(self._stats.count, self._fit_rows)} rows: ")
+                                  prefix=f"early fit on {min(self._stats.count, self._learn_rows)} rows: ")
 
     def _detect(self, t: float, row: int) -> LearnerEvent | None:
         """Rule 1: Bellman residual of the value estimate on the finished sub-interval."""
@@ -546,7 +551,13 @@ class GpiLearner(WindowedLearner):
             return [self._event(t, HALT, f"converged: ||eps||/||Psi|| = {normalized:.3g} < delta1 = {c.delta1:g}",
                                 r, normalized, float("nan"))]
         accepted, problem, sweeps, excitation = self._sweep_fit(
-            self.weights, first_rows if self._fit_rows <= self._closed else None, self._fit_rows)
+            self.weights, first_rows if self._fit_rows <= self._closed and self._value_of is not None else None,
+            self._fit_rows if self._value_of is not None else self._learn_rows)
+        if accepted is not None and problem and self._value_of is None and c.sweeps > 1:
+            accepted = None  # no estimate yet: only a finished sweep sequence, no half-improved policy
+            problem = f"sweeps stopped after {sweeps}: {problem}"
+            excitation = excitation or problem.endswith(_NOT_EXCITED)
+        excitation = excitation or _IMPLAUSIBLE in problem  # (poorly excited fits are noise too)
         if accepted is None:
             cond = self._last_cond
             if excitation:
@@ -581,7 +592,7 @@ class GpiLearner(WindowedLearner):
                 self._last_cond = cond
                 excitation = problem.endswith(_NOT_EXCITED)
             if not problem:
-                problem = self._implausible(W, None if accepted is None else accepted[0])
+                problem = self._implausible(W, None if accepted is None else accepted[0], gain=False)
             if problem:
                 break
             sweeps += 1
@@ -590,6 +601,10 @@ class GpiLearner(WindowedLearner):
             if converged:
                 break
             E = W
+        if accepted is not None:  # the gain that would be applied (intermediate Kleinman steps may be large)
+            implausible = self._implausible(accepted[0], None, gain=True)
+            if implausible:
+                return None, implausible, 0, excitation
         return accepted, problem, sweeps, excitation
 
     def _apply_update(self, t: float, accepted: tuple[np.ndarray, np.ndarray, float], problem: str, sweeps: int,
@@ -620,20 +635,22 @@ class GpiLearner(WindowedLearner):
             return W, cond, "value estimate not positive definite (evaluated policy not stabilizing)"
         return W, cond, ""
 
-    def _implausible(self, W: np.ndarray, W_previous: np.ndarray | None) -> str:
+    def _implausible(self, W: np.ndarray, W_previous: np.ndarray | None, gain: bool = True) -> str:
         """Rule 3, continued: fits that exact data cannot produce (linear-quadratic case).
 
-        Policy iteration's values decrease (``P_{i+1} <= P_i``) and its gains stay of the order
-        of the stabilizing ones; a fit that breaks either comes from noise, and its greedy policy
-        may destabilize the plant.
+        Policy iteration's values decrease (``P_{i+1} <= P_i``, checked between sweeps) and the
+        gain it ends with stays of the order of the stabilizing ones (``gain``: checked on the
+        gain that would be applied, not on intermediate sweeps: the first Kleinman step from a
+        weakly damping ``K0`` is legitimately large); a fit that breaks either comes from noise,
+        and its greedy policy may destabilize the plant.
         """
         if not self._linear:
             return ""
         c = self.config
         K = self._Rinv_Bt @ self.basis.to_matrix(W)
         reference = max(_norm(self._K), self._K0_norm)
-        if reference > 0 and _norm(K) > c.gain_growth_max * reference:  # (no scale when K = K0 = 0)
-            return (f"implausible gain |K| = {_norm(K):.3g} > gain_growth_max x {reference:.3g} "
+        if gain and reference > 0 and _norm(K) > c.gain_growth_max * reference:  # (no scale when K = K0 = 0)
+            return (f"{_IMPLAUSIBLE} gain |K| = {_norm(K):.3g} > gain_growth_max x {reference:.3g} "
                     "(noisy data?)")
         if W_previous is not None:
             P, P_prev = self.basis.to_matrix(W), self.basis.to_matrix(W_previous)

@@ -37,7 +37,7 @@ from .events import REJECTED, RESTART, UPDATE, LearnerEvent
 from .gpi import SUBINTERVAL
 from .probing import ProbingConfig
 from .validation import as_matrix, check_pd, check_psd, integer, positive
-from .windowing import RowBuffer, WindowedLearner, cumulative_by_group
+from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,8 @@ class OffPolicyConfig:
     delta2, detect_consecutive, noise_floor
         Change detection, as for the GPI learner (normalized per sub-interval).
     memory
-        Windows of rows used by each fit.
+        Windows of rows used by each fit (up to ``max(memory, 4)`` windows since the (re)start
+        until the first accepted fit).
     filter_tau
         Time constant (s) of the data prefilter (:mod:`gpi_ros.core.prefilter`); 0 = off.
     excitation_min
@@ -77,7 +78,7 @@ class OffPolicyConfig:
     iterations: int = 30
     tol: float = 1e-10
     cond_max: float = 1e10
-    delta2: float = 0.1
+    delta2: float = 0.05
     detect_consecutive: int = 2
     noise_floor: float = 0.0
     noise_sigmas: float = 3.0
@@ -142,7 +143,8 @@ class OffPolicyLearner(WindowedLearner):
                          self.config.probing)
         self.L, self.m = self.basis.L, m
         self.converge_tol, self.stall_windows = self.config.converge_tol, self.config.stall_windows
-        self._rows = RowBuffer(self.config.n * self.config.memory + 1, x_start=(n,), x_end=(n,),
+        self._learn_rows = self.config.n * max(self.config.memory, LEARN_WINDOWS)  # rows while no fit yet
+        self._rows = RowBuffer(self._learn_rows + 1, x_start=(n,), x_end=(n,),
                                phi_start=(self.L,), phi_end=(self.L,),
                                Ixx=(n, n), Iux=(m, n), Iuu=(m, m))
         self.iteration = 0
@@ -213,7 +215,7 @@ class OffPolicyLearner(WindowedLearner):
         self._rows.close(x_end=x, phi_end=phi)
         self._note_row_cost(float(np.sum(self.Q * self._rows.Ixx[self._rows.last])))
         if self._fit is None and self.config.eager and not last and self._rows.count >= self._unknowns:
-            events = self._solve(t, self._rows.count, early=True)
+            events = self._solve(t, self._learn_rows, early=True)
             if events:
                 return events, True
         if self._fit is not None:
@@ -271,7 +273,8 @@ class OffPolicyLearner(WindowedLearner):
             stalled = self._refused(t, "the window's input is the policy's: no off-policy data "
                                     "(rank condition)", True, self.iteration, self.weights, self._K)
             return [] if stalled is None else [stalled]
-        return self._solve(t, self.config.n * self.config.memory, early=False)
+        return self._solve(t, self.config.n * self.config.memory if self._fit is not None else self._learn_rows,
+                           early=False)
 
     @property
     def _unknowns(self) -> int:

@@ -18,6 +18,10 @@ Two ways of switching the signal (``when``):
     to ``converge_tol``); ``duration`` caps the probing time per learning episode
     (from the first switch-on after a (re)start; 0 = no cap).
 
+A window refused for lack of excitation while the signal is on doubles its amplitude, up to
+``BOOST_MAX`` (8) times the configured one: the learner raises the excitation only as far as
+its data need.
+
 With ``scale: relative`` the amplitude is a fraction of the state's size in input units:
 the learner passes ``s = sqrt(max_l q_l / h / λ_max(R))`` (the largest state cost rate
 ``x'Qx`` of its rows since the (re)start, as the input magnitude of the same cost) and
@@ -39,6 +43,8 @@ from .validation import choice, integer, positive
 
 KINDS = ("none", "sines", "random")
 WHEN = ("auto", "restart")
+#: Largest factor by which ``auto`` probing raises its amplitude (three doublings).
+BOOST_MAX = 8.0
 SCALES = ("relative", "absolute")
 
 
@@ -123,6 +129,7 @@ class ProbingSignal:
         self._first_on: float | None = None  # first switch-on of this learning episode
         self.on_since: float | None = None   # start of the current on-stretch
         self._amplitude = c.amplitude if c.scale == "absolute" else 0.0
+        self._base = self._amplitude  # amplitude at the switch-on, before any boost
 
     def restart(self, t: float) -> None:
         """A new learning episode from ``t``: probe for ``duration`` s (``restart``), or wait
@@ -130,6 +137,10 @@ class ProbingSignal:
         self.start = float(t)
         self._on = False
         self._first_on = self.on_since = None
+        if self.auto and self.config.scale == "relative":
+            self._amplitude = self._base = 0.0
+        else:
+            self._amplitude = self._base = self.config.amplitude
 
     def switch_on(self, t: float, scale: float) -> bool:
         """``auto``: the data do not excite the basis: probe from ``t`` (``scale``: the state's
@@ -140,9 +151,22 @@ class ProbingSignal:
             self._on, self.on_since = True, float(t)
             if self._first_on is None:
                 self._first_on = float(t)
-            if self.config.scale == "relative":
-                self._amplitude = self.config.amplitude * float(scale)
+            self._base = self.config.amplitude * (float(scale) if self.config.scale == "relative" else 1.0)
+            self._amplitude = self._base
         return self.active(t)
+
+    def boost(self, t: float) -> bool:
+        """``auto``: a window was refused although probing was on: double the amplitude (at most
+        ``BOOST_MAX`` times the switch-on amplitude). Returns False when already at the maximum."""
+        if not (self.auto and self.active(t)) or self._amplitude >= BOOST_MAX * self._base * (1 - 1e-12):
+            return False
+        self._amplitude = min(2.0 * self._amplitude, BOOST_MAX * self._base)
+        return True
+
+    @property
+    def amplitude(self) -> float:
+        """Current amplitude in input units (peak per sine, or standard deviation)."""
+        return self._amplitude
 
     def switch_off(self, t: float) -> None:
         """``auto``: the learner has converged: stop probing."""

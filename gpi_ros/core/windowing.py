@@ -26,6 +26,9 @@ from .probing import ProbingConfig, ProbingSignal
 
 #: Samples this close to a boundary (s) count as on it (guards float rounding of k * dt).
 TIME_TOLERANCE = 1e-7
+#: Windows of rows a learner fits on while it has no estimate since its (re)start (early fits and
+#: the window fits until the first accepted update): slow modes need a longer span of data.
+LEARN_WINDOWS = 4
 
 
 class WindowedLearner(ABC):
@@ -200,6 +203,9 @@ class WindowedLearner(ABC):
         """
         if not self.learning:
             return None
+        if excitation and self.probing.boost(t):  # probing on but not enough: raise it first
+            self._refused_in_row = 0
+            return None
         self._refused_in_row += 1
         if self._stall_said or self._refused_in_row < self.stall_windows:
             return None
@@ -211,16 +217,17 @@ class WindowedLearner(ABC):
             elif p.capped(t):
                 help_text = (f"probing capped at probing.duration = {p.config.duration:g} s: raise probing.duration "
                              "(0 = no cap) or probing.amplitude")
-            elif p.on_since is not None and t - p.on_since >= self.stall_windows * self.T - 1e-9:
-                help_text = (f"probing on for {t - p.on_since:.3g} s is not enough: raise probing.amplitude "
-                             f"(now {p.config.amplitude:g}, {p.config.scale}) or T")
+            elif p.active(t):
+                help_text = (f"probing on for {t - p.on_since:.3g} s at its largest amplitude ({p.amplitude:.3g}) "
+                             f"is not enough: raise probing.amplitude (now {p.config.amplitude:g}, "
+                             f"{p.config.scale}), T or memory")
             elif not p.auto:
                 help_text = "probing (when: restart) is off now: set probing.when: auto or a longer probing.duration"
             else:
                 return None  # probing was just switched on: give it the windows
         else:
-            help_text = ("check initial_gain/W0 (the evaluated policy must stabilize the plant) or, for a noisy "
-                         "sensor, filter_tau, memory and noise_floor")
+            help_text = ("the fits are not plausible: check that initial_gain/W0 stabilizes the plant; for a "
+                         "noisy sensor set filter_tau, memory and noise_floor")
         self._stall_said = True
         self.stalled_reason = (f"cannot learn: {self._refused_in_row} windows in a row refused (last: {problem}); "
                                f"{help_text}")

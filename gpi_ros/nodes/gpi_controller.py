@@ -41,7 +41,7 @@ LEARNER_PARAMS = {
     "T": (0.0, "window length T (s): weights re-fitted every T (paper 6.6); 0: T = n * 0.05 s (paper mode 6.6)"),
     "n": (0, "sub-intervals per window, >= L = n_x(n_x+1)/2; 0: max(30, 3 L) (paper mode 30)"),
     "delta1": (_DEFAULTS.delta1, "halt threshold (paper 1e-10; robust: normalized)"),
-    "delta2": (0.0, "restart threshold (robust: normalized per sub-interval); 0: 0.1 robust, 1 paper mode"),
+    "delta2": (0.0, "restart threshold (robust: normalized per sub-interval); 0: 0.05 robust, 1 paper mode"),
     "mode": (_DEFAULTS.mode, "paper (literal sec. 4.3) or robust (docs/algorithm.md)"),
     "sweeps": (_DEFAULTS.sweeps, "robust: policy-improvement sweeps per window"),
     "sweep_tol": (_DEFAULTS.sweep_tol, "robust: relative weight change that ends the sweeps"),
