@@ -35,7 +35,7 @@ VARIANTS = [
     ("paper T, n; 1 sweep; delta2 = 0.1", {"delta2": 0.1}),
     ("paper T, n; 20 sweeps; delta2 = 0.1", {"delta2": 0.1, "sweeps": 20}),
     ("T = 4.5, n = 30; 20 sweeps", {"T": 4.5, "delta2": 0.1, "sweeps": 20}),
-    ("T = 3.3, n = 30; 20 sweeps (recommended)", {"T": 3.3, "delta2": 0.1, "sweeps": 20}),
+    ("T = 3.3, n = 30; 20 sweeps (previous recommendation)", {"T": 3.3, "delta2": 0.1, "sweeps": 20}),
     ("T = 2.2, n = 20; 20 sweeps", {"T": 2.2, "n": 20, "delta2": 0.1, "sweeps": 20}),
     ("T = 1.5, n = 15; 20 sweeps", {"T": 1.5, "n": 15, "delta2": 0.1, "sweeps": 20}),
 ]

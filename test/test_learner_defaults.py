@@ -98,7 +98,7 @@ def test_default_window_rule():
     assert (GpiConfig().validated(55).n, GpiConfig().validated(55).T) == (165, pytest.approx(165 * SUBINTERVAL))
     paper = GpiConfig(mode="paper").validated(10)
     assert (paper.T, paper.n, paper.delta2, paper.probing.kind) == (6.6, 30, 1.0, "none")
-    assert GpiConfig().validated(10).delta2 == 0.1
+    assert GpiConfig().validated(10).delta2 == 0.05
     assert OffPolicyConfig().validated(14).n == 42  # the paper plant: L + m n_x = 14
     assert OffPolicyConfig().validated(65).n == 195  # the 5-mass chain the old default refused (40 < 65)
 

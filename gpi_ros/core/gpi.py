@@ -562,7 +562,8 @@ class GpiLearner(WindowedLearner):
             cond = self._last_cond
             if excitation:
                 self._not_excited(t, self.R)
-            events = [self._event(t, REJECTED, f"window refused: {problem}", r, normalized,
+            note = "" if self.learning else " (learning done: the gain stays; detection goes on)"
+            events = [self._event(t, REJECTED, f"window refused: {problem}{note}", r, normalized,
                                   cond if np.isfinite(cond) else float("nan"))]
             stalled = self._refused(t, problem, excitation, self.iteration, self.weights, self._K)
             return events + ([] if stalled is None else [stalled])

@@ -317,7 +317,9 @@ class OffPolicyLearner(WindowedLearner):
         if early and (accepted is None or problem):  # only a finished iteration: no half-improved gain
             return []
         if accepted is None:
-            event = self._event(t, REJECTED, f"window refused: {problem}", float("nan"), float("nan"), float("nan"))
+            note = "" if self.learning else " (learning done: the gain stays; detection goes on)"
+            event = self._event(t, REJECTED, f"window refused: {problem}{note}", float("nan"), float("nan"),
+                                float("nan"))
             stalled = self._refused(t, problem, excitation, self.iteration, self.weights, self._K)
             return [event] + ([] if stalled is None else [stalled])
         K_eval, z, K_next, cond = accepted
