@@ -55,8 +55,8 @@ def test_stalled_learner_says_so_once_in_the_log_and_in_gpi_status(ros):
         log, statuses = _Log(), []
         node.get_logger = lambda: log
         node.status_pub.publish = statuses.append
-        msg = PlantState()
         for k in range(traj.t.shape[0]):
+            msg = PlantState()  # (a status keeps the stamp object of its state message)
             msg.seq = k
             msg.header.stamp.sec, msg.header.stamp.nanosec = int(traj.t[k]), int(round((traj.t[k] % 1) * 1e9))
             msg.x = traj.x[k].tolist()

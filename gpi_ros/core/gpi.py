@@ -476,7 +476,7 @@ class GpiLearner(WindowedLearner):
         A refusal is silent (it is not a window); one for lack of excitation switches probing on.
         """
         accepted, problem, sweeps, excitation = self._sweep_fit(self.weights, None, self._learn_rows)
-        if excitation:
+        if excitation or problem.endswith(_NOT_EXCITED):
             self._not_excited(t, self.R)
         if accepted is None or problem:  # only a finished sweep sequence: no half-improved policy
             return None
@@ -553,10 +553,10 @@ class GpiLearner(WindowedLearner):
         accepted, problem, sweeps, excitation = self._sweep_fit(
             self.weights, first_rows if self._fit_rows <= self._closed and self._value_of is not None else None,
             self._fit_rows if self._value_of is not None else self._learn_rows)
-        if accepted is not None and problem and self._value_of is None and c.sweeps > 1:
-            accepted = None  # no estimate yet: only a finished sweep sequence, no half-improved policy
+        if accepted is not None and problem.endswith(_NOT_EXCITED) and self._value_of is None:
+            # no estimate yet and the sweeps ran out of excitation: no half-improved first policy
+            accepted, excitation = None, True
             problem = f"sweeps stopped after {sweeps}: {problem}"
-            excitation = excitation or problem.endswith(_NOT_EXCITED)
         excitation = excitation or _IMPLAUSIBLE in problem  # (poorly excited fits are noise too)
         if accepted is None:
             cond = self._last_cond
