@@ -66,9 +66,10 @@ NOTES = {
          "(re)starts, 8 s of the 60 s, and the runner can roll the loop forward in vectorized blocks "
          "only while the controller is a fixed gain, so those 8000 samples go one by one through "
          "observe/act/plant.step.",
-    "b": "Target applies to the paper settings (T = 6.6 s, n = 30, sweeps = 1); the recommended "
-         "settings are reported per update and per sweep without a target.",
-    "c": "Worst case of the recommended settings: the same window with sweep_tol = 0, so the "
+    "b": "Target applies to the paper settings (T = 6.6 s, n = 30, sweeps = 1); the previous recommended "
+         "settings (config/recommended.yaml gpi_windows: T = 3.3 s, 20 sweeps, window ends only) are "
+         "reported per update and per sweep without a target.",
+    "c": "Worst case of those settings: the same window with sweep_tol = 0, so the "
          "sweeps run to the limit of 20 unless the weights stop moving exactly.",
     "d": "The whole observe() of the sample that closes the window: the last step's integrals, the "
          "change test, _decide and the start of the next window (no target; for comparison).",
@@ -165,7 +166,7 @@ def bench_updates(scenarios: dict[Path, Scenario], repeat: int) -> list[Row]:
     calls = UPDATE_CALLS_PER_REPEAT * repeat
     rows = []
     for path, name, target, note in [(PAPER, "gpi", UPDATE_TARGET_S, ""), (PAPER, "gpi_paper", UPDATE_TARGET_S, ""),
-                                     (RECOMMENDED, "gpi", None, "b"), (PAPER, "offpolicy", None, "")]:
+                                     (RECOMMENDED, "gpi_windows", None, "b"), (PAPER, "offpolicy", None, "")]:
         scenario = scenarios[path]
         capture = capture_first_decision(scenario, name)
         times, sweeps = time_decide(capture, calls)
@@ -262,8 +263,9 @@ def time_decide(capture: Capture, calls: int, check: bool = True) -> tuple[list[
     for i in range(calls + 1):  # the first call is a warm-up
         learner = copy.deepcopy(capture.at_decide)
         start = time.perf_counter()
-        event = learner._decide(capture.t)
+        decided = learner._decide(capture.t)
         elapsed = time.perf_counter() - start
+        event = decided[0] if isinstance(decided, list) and decided else (decided or None)  # (a list since issue 12)
         if check and (event is None or event.kind != capture.kind or event.sweeps != capture.sweeps):
             raise BenchError(f"decision at t = {capture.t:g} differs from the run's ({capture.kind})")
         sweeps = 0 if event is None else event.sweeps

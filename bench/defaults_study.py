@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import copy
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -83,9 +82,7 @@ def row(name: str, data: dict, learner: str) -> str:
         scenario = parse_scenario(data)
     except ConfigError as exc:  # a plant or event type this branch does not have
         return f"| {name} | {learner} | (not buildable here: {exc}) |"
-    t0 = time.perf_counter()
     traj = simulate(scenario, build_controller(scenario.controller(learner), scenario), learner)
-    seconds = time.perf_counter() - t0
     s = summarize(scenario, {learner: traj})["controllers"][learner]
     phases = scenario.phase_plants()
     restarts = []
@@ -101,7 +98,7 @@ def row(name: str, data: dict, learner: str) -> str:
     probing = _probing_seconds(scenario, traj)
     stalled = s["stalled"][0]["reason"] if s["stalled"] else ""
     return (f"| {name} | {learner} | {err} | {stable} | {det} | {ratio} | {' / '.join(map(str, restarts))} | "
-            f"{refused} | {probing:.1f} s | {stalled} | {seconds:.0f} s |")
+            f"{refused} | {probing:.1f} s | {stalled} |")
 
 
 def _probing_seconds(scenario, traj) -> float:
@@ -121,7 +118,7 @@ def _probing_seconds(scenario, traj) -> float:
 
 
 HEADER = ["| plant | learner | gain err per phase (end) | stable | detection | J / V* per phase | restarts per phase "
-          "| windows refused | probing | notice | run |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+          "| windows refused | probing | notice |", "|---|---|---|---|---|---|---|---|---|---|"]
 
 
 def paper_table() -> list[str]:
