@@ -120,7 +120,7 @@ BAD = [
     (("cost", "Q"), [[1, 0], [0, 1]], "cost.Q"),
     (("cost", "R"), 0.0, "cost.R"),
     (("cost", "R"), -1.0, "cost.R"),
-    (("controllers", "gpi", "T"), 0.0, "controllers.gpi.T"),
+    (("controllers", "gpi", "T"), "long", "controllers.gpi.T"),  # (0 or omitted: the default rule)
     (("controllers", "gpi", "T"), -6.6, "controllers.gpi.T"),
     (("controllers", "gpi", "n"), 9, "controllers.gpi.n"),                                 # L = 10
     (("controllers", "gpi", "delta2"), 1e-12, "controllers.gpi.delta2"),                   # < delta1

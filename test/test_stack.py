@@ -36,9 +36,14 @@ def test_side_by_side_gives_each_controller_its_plant():
 
 def test_parameters_carry_the_scenario_values():
     scenario = load_scenario(ROOT / "config" / "recommended.yaml")
-    stack = build_stack(scenario, controllers=["gpi"])
+    stack = build_stack(scenario, controllers=["gpi_windows"])
     gpi = next(n for n in stack.nodes if n.executable == "gpi_controller").parameters
     assert gpi["learner.T"] == 3.3 and gpi["learner.sweeps"] == 20 and gpi["learner.delta2"] == 0.1
+    assert gpi["learner.eager"] is False and gpi["learner.probing.kind"] == "none"
+    # an entry with the defaults sets no learner parameter: the node's defaults are the same rules
+    defaults = next(n for n in build_stack(scenario, controllers=["gpi"]).nodes
+                    if n.executable == "gpi_controller").parameters
+    assert not [k for k in defaults if k.startswith("learner.")]
     assert gpi["model.b"] == [0.0, 0.0, 0.0, 1.0]
     plant = next(n for n in stack.nodes if n.executable == "plant_sim").parameters
     assert plant["plant.springs"] == [1.0, 1.0, 30.0] and plant["rate_hz"] == 1000.0

@@ -57,6 +57,21 @@ Modes
        improvement per window as in the paper.
     5. *Halt* when ``W`` is the value of its own greedy policy to within ``δ1``
        (normalized), i.e. policy iteration has converged.
+    6. *Early fits* (``eager``): until the first accepted update after the start or a
+       restart, eq. (27) with the sweeps of rule 4 is tried at every sub-interval end on
+       the rows since the (re)start (up to ``LEARN_WINDOWS`` windows of them); only a
+       sweep sequence that did not run out of excitation is applied. The rows of the
+       sub-intervals that revealed a change (rule 1) are kept: they are data of the new
+       dynamics, valid for any policy.
+    7. *Managed excitation* (``probing.when: auto``, :mod:`gpi_ros.core.probing`): a fit
+       refused because ``cond(Φ̂) > cond_max`` switches a probing signal on (the rows
+       stay exact for any input); each window refused while it is on doubles it; it is
+       switched off when two accepted updates in a row agree to ``converge_tol`` (the
+       learning episode ends). ``stall_windows`` refused windows with no help left give
+       one ``stalled`` event naming the cause and the setting that would help.
+
+    Defaults (``T``, ``n``, ``delta2`` None): ``n = max(30, 3L)``, ``T = n · 0.05 s``,
+    ``δ2 = 0.05`` (``paper``: the paper's 6.6 s, 30, 1).
 """
 
 from __future__ import annotations
