@@ -209,17 +209,30 @@ def test_robust_gpi_on_paper_yaml(paper):
     np.testing.assert_allclose(trajs["gpi"].final_gain, K_DAM, rtol=0, atol=0.05 * np.linalg.norm(K_DAM))
 
 
-def test_robust_gpi_on_recommended_yaml(recommended):
+def test_robust_gpi_with_the_defaults_on_recommended_yaml(recommended):
     _, trajs, summary = recommended
-    assert summary["gpi"]["gain_error"][0] <= 0.01
-    check_post_damage(summary, "gpi", J(summary, "lqr", 1))
+    for name in ("gpi", "offpolicy"):  # only W0 / initial_gain given
+        assert max(summary[name]["gain_error"]) <= 1e-4
+        check_post_damage(summary, name, J(summary, "lqr", 1))
+        assert J(summary, name, 1) <= 1.2 * V_STAR_DAMAGED  # issue 12, goal 7 (0.0787)
+        # detection at 30.2 s, then the first update from an early fit on probed data 1.1 s later
+        restart = next(e for e in trajs[name].events if e.kind == RESTART)
+        first_damaged = next(e for e in trajs[name].events if e.kind == UPDATE and e.t > 30.0)
+        assert restart.t <= 30.25 and first_damaged.t - restart.t <= 1.2
+        assert not summary[name]["stalled"]
+
+
+def test_previous_recommendation_on_recommended_yaml(recommended):
+    _, trajs, summary = recommended
+    assert summary["gpi_windows"]["gain_error"][0] <= 0.01
+    check_post_damage(summary, "gpi_windows", J(summary, "lqr", 1))
     # within 1 % of K* from the first update of each phase on: 3.3 s, and 33.63 - 30 s (restart at 30.33 s)
-    updates = [e for e in trajs["gpi"].events if e.kind == UPDATE]
+    updates = [e for e in trajs["gpi_windows"].events if e.kind == UPDATE]
     first_nominal = updates[0]
     first_damaged = next(e for e in updates if e.t > 30.0)
     assert rel(first_nominal.gain, K_NOM) <= 0.01 and rel(first_damaged.gain, K_DAM) <= 0.01
-    assert summary["gpi"]["convergence_time_s"] == [pytest.approx(first_nominal.t),
-                                                    pytest.approx(first_damaged.t - 30.0)]
+    assert summary["gpi_windows"]["convergence_time_s"] == [pytest.approx(first_nominal.t),
+                                                            pytest.approx(first_damaged.t - 30.0)]
     assert first_nominal.t == pytest.approx(3.3) and first_damaged.t == pytest.approx(33.63)
 
 
