@@ -71,7 +71,8 @@ def test_policy_iteration_converges_to_care_solution(n, m, seed):
     # Kleinman's iteration on the window's data; Kleinman converges quadratically from K0 = 0.
     scenario = linear_scenario(A, B, x0 / np.linalg.norm(x0), duration=5.0,
                                controller={"type": "gpi", "mode": "robust", "T": 5.0, "n": 3 * L,
-                                           "sweeps": 30, "W0": [0.0] * L})
+                                           "sweeps": 30, "eager": False, "probing": {"kind": "none"},
+                                           "W0": [0.0] * L})
     traj = run_scenario(scenario)["gpi"]
     assert [e.kind for e in traj.events] == [UPDATE]
     assert traj.events[0].sweeps > 1
