@@ -565,9 +565,9 @@ class GpiLearner(WindowedLearner):
             self._halted(t)
             return [self._event(t, HALT, f"converged: ||eps||/||Psi|| = {normalized:.3g} < delta1 = {c.delta1:g}",
                                 r, normalized, float("nan"))]
-        accepted, problem, sweeps, excitation = self._sweep_fit(
-            self.weights, first_rows if self._fit_rows <= self._closed and self._value_of is not None else None,
-            self._fit_rows if self._value_of is not None else self._learn_rows)
+        rows = self._fit_rows if self._value_of is not None else self._learn_rows
+        accepted, problem, sweeps, excitation = self._sweep_fit(  # (reuse the halt test's rows if they are all)
+            self.weights, first_rows if min(rows, self._stats.count) <= self._closed else None, rows)
         if accepted is not None and problem.endswith(_NOT_EXCITED) and self._value_of is None:
             # no estimate yet and the sweeps ran out of excitation: no half-improved first policy
             accepted, excitation = None, True
