@@ -60,12 +60,12 @@ UPDATE_TARGET_S = 50e-6
 UPDATE_CALLS_PER_REPEAT = 100
 #: (config, controller) pairs of the runner rows; the off-policy learner has no target
 RUNNER_CASES = [(PAPER, "gpi"), (PAPER, "gpi_paper"), (PAPER, "lqr"), (PAPER, "damping"),
-                (PAPER, "offpolicy"), (RECOMMENDED, "gpi")]
+                (PAPER, "offpolicy"), (RECOMMENDED, "gpi_windows"), (RECOMMENDED, "gpi")]
 NOTES = {
-    "a": "Target n/a: the off-policy learner probes (u = -Kx + e(t)) for 4 s after each of the two "
-         "(re)starts, 8 s of the 60 s, and the runner can roll the loop forward in vectorized blocks "
-         "only while the controller is a fixed gain, so those 8000 samples go one by one through "
-         "observe/act/plant.step.",
+    "a": "Target n/a: the learner probes (u = -Kx + e(t)): the off-policy entry of paper.yaml for 4 s "
+         "after each of the two (re)starts, the defaults (recommended.yaml gpi) while they learn; the "
+         "runner can roll the loop forward in vectorized blocks only while the controller is a fixed "
+         "gain, so those samples go one by one through observe/act/plant.step.",
     "b": "Target applies to the paper settings (T = 6.6 s, n = 30, sweeps = 1); the previous recommended "
          "settings (config/recommended.yaml gpi_windows: T = 3.3 s, 20 sweeps, window ends only) are "
          "reported per update and per sweep without a target.",
@@ -156,9 +156,9 @@ def bench_runner(scenario: Scenario, path: Path, name: str, repeat: int) -> Row:
         start = time.perf_counter()
         simulate(scenario, controller, name=name)
         times.append(time.perf_counter() - start)
-    is_offpolicy = spec.type == "offpolicy"
+    probes = spec.type == "offpolicy" or controller.probing.config.available if hasattr(controller, "probing") else False
     return _row("runner", "simulate 60 s @ 1 kHz", path, name, times,
-                target=None if is_offpolicy else RUNNER_TARGET_S, note="a" if is_offpolicy else "")
+                target=None if probes else RUNNER_TARGET_S, note="a" if probes else "")
 
 
 def bench_updates(scenarios: dict[Path, Scenario], repeat: int) -> list[Row]:

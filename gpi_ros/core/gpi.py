@@ -660,11 +660,11 @@ class GpiLearner(WindowedLearner):
         weakly damping ``K0`` is legitimately large); a fit that breaks either comes from noise,
         and its greedy policy may destabilize the plant.
         """
-        if not self._linear:
+        if not self._linear or not (gain or W_previous is not None):
             return ""
         c = self.config
-        K = self._Rinv_Bt @ self.basis.to_matrix(W)
-        reference = max(_norm(self._K), self._K0_norm)
+        K = self._Rinv_Bt @ self.basis.to_matrix(W) if gain else None
+        reference = max(_norm(self._K), self._K0_norm) if gain else 0.0
         if gain and reference > 0 and _norm(K) > c.gain_growth_max * reference:  # (no scale when K = K0 = 0)
             return (f"{_IMPLAUSIBLE} gain |K| = {_norm(K):.3g} > gain_growth_max x {reference:.3g} "
                     "(noisy data?)")

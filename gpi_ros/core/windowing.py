@@ -15,6 +15,7 @@ closes a sub-interval and every integral is a sum over steps.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 
 import numpy as np
@@ -23,6 +24,11 @@ from .detection import NoiseEstimator
 from .events import STALLED, LearnerEvent
 from .prefilter import Prefilter
 from .probing import ProbingConfig, ProbingSignal
+
+def _norm(a: np.ndarray) -> float:
+    """Frobenius norm without ``numpy.linalg.norm``'s per-call overhead (µs matter at decisions)."""
+    return math.sqrt(float(np.vdot(a, a)))
+
 
 #: Samples this close to a boundary (s) count as on it (guards float rounding of k * dt).
 TIME_TOLERANCE = 1e-7
@@ -182,9 +188,9 @@ class WindowedLearner(ABC):
         self._refused_in_row = 0
         self.stalled_reason = ""
         previous = self._last_accepted_gain
-        self._last_accepted_gain = None if K is None else np.array(K, float)
-        if converged or (K is not None and previous is not None
-                         and np.linalg.norm(K - previous) <= self.converge_tol * np.linalg.norm(K)):
+        self._last_accepted_gain = None if K is None else K  # (the learners never change a gain in place)
+        if converged or (K is not None and previous is not None and previous.shape == K.shape
+                         and _norm(K - previous) <= self.converge_tol * _norm(K)):
             self.learning = False
             self.probing.switch_off(t)
 
