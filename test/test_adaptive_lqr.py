@@ -68,7 +68,7 @@ def test_learned_gain_equals_care_gain_on_random_systems(model, n, m, seed):
     # probing on for the whole run for AB (the rank condition), exact data up to the trapezoid
     # on x: relative O((w dt)^2 / 12) with w ~ 10 rad/s at 2 kHz, about 2e-6
     probing = ProbingConfig(kind="sines", amplitude=0.3, duration=0.0, components=6, f_min=0.2, f_max=3.0,
-                            seed=seed) if model == "AB" else ProbingConfig(kind="none")
+                            seed=seed, when="restart", scale="absolute") if model == "AB" else ProbingConfig(kind="none")
     config = AdaptiveLqrConfig(model=model, T=1.0, n=20, delta2=1e9, probing=probing)
     learner = AdaptiveLqr(n, m, Q, R, K0, B if model == "A" else None, config)
     events = run(learner, LinearPlant(A, B), rng.normal(size=n), 4.0, 2000.0)
@@ -112,7 +112,7 @@ def test_batches_give_the_same_decisions_as_single_samples():
     rng = np.random.default_rng(7)
     A, B, K0 = random_stabilizable(3, 1, rng)
     plant = LinearPlant(A, B)
-    config = AdaptiveLqrConfig(model="AB", T=0.5, n=10, probing=ProbingConfig(duration=2.0, seed=3))
+    config = AdaptiveLqrConfig(model="AB", T=0.5, n=10, probing=ProbingConfig(duration=2.0, seed=3, when="restart", scale="absolute"))
     one = AdaptiveLqr(3, 1, np.eye(3), np.eye(1), K0, config=config)
     dt = 1e-3
     t = np.arange(3001) * dt

@@ -162,19 +162,18 @@ def test_adaptive_lqr_defaults_learn_each_phase(name, controller):
     check_learns_each_phase(summary, controller)
 
 
-#: (plant, learner) pairs whose suite entry (today's defaults) does not learn the fast subset:
-#: issue 12 goal 2 (defaults that learn on every plant) is the other half of the issue
-DEFAULTS_DO_NOT_LEARN_YET = {(plant, "gpi") for plant in PLANTS} | {
-    (plant, "offpolicy") for plant in ("chain3_stiffness_loss", "chain4_drift", "chain5_spring_break",
-                                       "chain6_two_damages", "duffing", "well_damped")}
+#: (plant, learner) pairs whose suite entry (the defaults) does not learn the fast subset's 12 s
+#: phases (issue 12 goal 2 is open for them: docs/suite.md); strict, so a fix must update this set
+DEFAULTS_DO_NOT_LEARN_YET = {(plant, learner) for learner in ("gpi", "offpolicy") for plant in (
+    "chain3_stiffness_loss", "chain4_drift", "chain5_spring_break", "chain6_two_damages", "duffing")}
 
 
 @pytest.mark.parametrize("name", PLANTS)
 @pytest.mark.parametrize("controller", ["gpi", "offpolicy"])
 def test_model_free_learner_defaults_learn_each_phase(name, controller, request):
     if (name, controller) in DEFAULTS_DO_NOT_LEARN_YET:
-        request.applymarker(pytest.mark.xfail(reason="issue 12 goal 2: the defaults do not learn this plant yet",
-                                              strict=False))
+        request.applymarker(pytest.mark.xfail(reason="issue 12 goal 2: the defaults do not learn this plant's "
+                                                     "12 s phases yet", strict=True))
     summary, _ = _run_fast(name, controller)
     check_learns_each_phase(summary, controller)
 
@@ -187,7 +186,8 @@ def test_gpi_with_the_polynomial_basis_learns_the_duffing_chains_local_gain():
     data = load("duffing")
     data.update(duration=22.0, events=[], controllers={"gpi": data["controllers"]["gpi"]})
     data["controllers"]["gpi"].update(T=6.6, n=66, sweeps=20, cond_max=1e11, memory=2, probing={
-        "kind": "sines", "amplitude": 0.3, "duration": 0.0, "components": 8, "f_min": 0.1, "f_max": 3.0, "seed": 1})
+        "kind": "sines", "amplitude": 0.3, "duration": 0.0, "components": 8, "f_min": 0.1, "f_max": 3.0, "seed": 1,
+            "when": "restart", "scale": "absolute"})
     scenario = parse_scenario(data)
     traj = simulate(scenario, build_controller(scenario.controller("gpi"), scenario), name="gpi")
     c = summarize(scenario, {"gpi": traj})["controllers"]["gpi"]

@@ -75,8 +75,11 @@ class AdaptiveLqrConfig:
     delta2, detect_consecutive, noise_floor
         Change detection on the normalized prediction error (module docstring).
     probing
-        :class:`~gpi_ros.core.probing.ProbingConfig`; default (None): the off-policy learner's
-        default signal for ``model: AB``, none for ``model: A``.
+        :class:`~gpi_ros.core.probing.ProbingConfig`; default (None): :data:`RESTART_PROBING`
+        (0.05 N sines for 4 s after every (re)start) for ``model: AB``, none for ``model: A``.
+        This learner probes on (re)start only (``when: restart``, ``scale: absolute``; fields a
+        mapping leaves out take these values): the learner-managed ``when: auto`` of the
+        model-free learners is refused.
     max_gap
         Longest step (s) treated as data (default ``T/n``).
     """
@@ -99,9 +102,14 @@ class AdaptiveLqrConfig:
         T = positive(self.T, "T")
         n = integer(self.n, "n", minimum=1)
         if self.probing is None:
-            probing = ProbingConfig() if model == "AB" else ProbingConfig(kind="none")
+            probing = RESTART_PROBING if model == "AB" else replace(RESTART_PROBING, kind="none")
+        elif isinstance(self.probing, ProbingConfig):
+            probing = self.probing
         else:
-            probing = self.probing if isinstance(self.probing, ProbingConfig) else ProbingConfig(**dict(self.probing))
+            probing = replace(RESTART_PROBING, **dict(self.probing))
+        if probing.kind != "none" and probing.when != "restart":
+            raise ConfigError("probing.when", f"adaptive_lqr probes after each (re)start only: expected 'restart', "
+                              f"got {probing.when!r}")
         return replace(self, model=model, T=T, n=n,
                        forgetting=positive(self.forgetting, "forgetting", allow_zero=True),
                        cond_max=positive(self.cond_max, "cond_max"), tol=positive(self.tol, "tol", allow_zero=True),
@@ -110,6 +118,10 @@ class AdaptiveLqrConfig:
                        noise_floor=positive(self.noise_floor, "noise_floor", allow_zero=True),
                        probing=probing.validated(),
                        max_gap=T / n if self.max_gap is None else positive(self.max_gap, "max_gap"))
+
+
+#: The adaptive LQR's probing: 0.05 N sines for 4 s after every (re)start of learning.
+RESTART_PROBING = ProbingConfig(amplitude=0.05, duration=4.0, when="restart", scale="absolute")
 
 
 class AdaptiveLqr(WindowedLearner):

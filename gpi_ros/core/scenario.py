@@ -309,7 +309,7 @@ def make_adaptive_lqr(options: Mapping[str, Any], n: int, m: int, Q: np.ndarray,
         unknown = sorted(set(probing) - _PROBING_FIELDS)
         if unknown:
             raise ConfigError(f"probing.{unknown[0]}", f"unknown field; allowed: {', '.join(sorted(_PROBING_FIELDS))}")
-        probing = ProbingConfig(**probing)
+        # a mapping: AdaptiveLqrConfig fills what it leaves out from its own (restart) probing
     config = AdaptiveLqrConfig(**{k: v for k, v in options.items() if k in _ADAPTIVE_FIELDS and k != "probing"},
                                probing=probing)
     if options.get("initial_gain") is None:
