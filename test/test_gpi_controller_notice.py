@@ -4,6 +4,7 @@ parameter defaults are the scenario entries' defaults (the same learner settings
 from __future__ import annotations
 
 import numpy as np
+from rclpy.serialization import serialize_message
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
@@ -56,13 +57,14 @@ def test_stalled_learner_says_so_once_in_the_log_and_in_gpi_status(ros):
         node.get_logger = lambda: log
         node.status_pub.publish = statuses.append
         for k in range(traj.t.shape[0]):
-            msg = PlantState()  # (a status keeps the stamp object of its state message)
+            msg = PlantState()
             msg.seq = k
             msg.header.stamp.sec, msg.header.stamp.nanosec = int(traj.t[k]), int(round((traj.t[k] % 1) * 1e9))
             msg.x = traj.x[k].tolist()
             msg.u_applied = traj.u[k].tolist()
             msg.controller = "gpi"
-            node._on_state(msg)  # the node acts with K0 too (its initial gain), so the data are on-policy
+            # as the node receives it: raw CDR bytes (it acts with K0 too, so the data are on-policy)
+            node._on_state(serialize_message(msg))
         stalled = [s for s in statuses if s.event == GpiStatus.EVENT_STALLED]
         assert len(stalled) == 1  # said once
         assert "cannot learn" in stalled[0].reason and "probing is off" in stalled[0].reason
