@@ -96,7 +96,7 @@ $(VENV)/.interfaces: $(VENV)/.deps $(IFACE_FILES)
 #    share/gpi_ros directories with one link per file (ros2 launch walks share/ with os.walk,
 #    which does not enter linked directories) and lib/gpi_ros/<executable> links to the
 #    console scripts (where ros2 run and ros2 pkg executables look).
-SHARE_FILES := package.xml $(wildcard config/*.yaml config/*.xml launch/*.launch.py)
+SHARE_FILES := package.xml $(wildcard config/*.yaml config/*.xml config/suite/*.yaml launch/*.launch.py)
 
 $(VENV)/.package: $(VENV)/.deps setup.py setup.cfg Makefile $(SHARE_FILES)
 	$(VPY) -m pip install $(PIP_FLAGS) --no-deps --no-build-isolation --use-pep517 -e .

@@ -17,6 +17,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
+        (f"share/{PACKAGE}/config/suite", glob("config/suite/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
         # setup.cfg puts the console scripts in lib/gpi_ros (ros2 run); this one also goes on PATH
         # (colcon's setup.bash adds <prefix>/bin), as the README calls gpi-ros directly
