@@ -193,6 +193,8 @@ def readme_run(tmp_path_factory):
                 results.append((command, shell.wait_for("rc", i, 30.0), shell.output(i)))
     finally:
         shell.close()
+        # the daemon the first `ros2 param` call spawned (one per domain) is ours to stop
+        subprocess.run([str(VENV / "bin" / "ros2"), "daemon", "stop"], cwd=work, env=env, capture_output=True, timeout=60)
     return work, results
 
 

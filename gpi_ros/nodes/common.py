@@ -68,16 +68,15 @@ def declare_stream_qos(node: Node) -> QoSProfile:
 def declare_state_qos(node: Node, stream: QoSProfile) -> QoSProfile:
     """QoS of a controller's state subscription: ``stream``'s, with the depth ``qos.state_depth``.
 
-    ``0`` (default) keeps ``qos.depth``: the controller works through every queued sample, so
-    the learner integrates every period, but after a stall of the machine every answer to the
-    queued, stale samples arrives late. ``1``: the controller acts on the newest sample only
-    and answers it at once; the periods it skipped reach the learner as one longer step with
-    the last input held, which is wrong data for the learner when the input changed. Measured
-    (bench/realtime.py, docs/benchmarks.md): at 1 kHz ``1`` shortens the backlog of late
-    answers (p99 over every answer 1.2-3.2 ms instead of 4-287 ms with separate processes)
-    without a measurable change in the missed periods; two realtime paper demos with ``1``
-    ended with 6.1 % and 1.4 % gain errors where ``0`` learns what lockstep learns.
-    In lockstep one sample is in flight at a time and both are the same.
+    ``0`` (default) keeps ``qos.depth``: every sample reaches the learner, in order, and a
+    controller that fell behind (samples queued after a stall) answers only the newest of them
+    (:mod:`gpi_ros.nodes.backlog`; before, it answered every queued, stale sample late, and the
+    backlog of late answers lasted: every-answer p99 4-287 ms at 1 kHz). ``1``: the subscription
+    keeps the newest state only; the periods the controller skipped reach the learner as one
+    longer step with the last input held, which is wrong data for the learner when the input
+    changed (two realtime paper demos with ``1`` ended with 6.1 % and 1.4 % gain errors where
+    ``0`` learns what lockstep learns). In lockstep one sample is in flight at a time and both
+    are the same.
     """
     depth = declare(node, "qos.state_depth", 0, "controllers: history depth of the state subscription "
                     "(0: qos.depth, every sample in order; 1: act on the newest state only)", read_only=True)

@@ -35,6 +35,7 @@ from gpi_ros.core.offpolicy import OffPolicyConfig
 from gpi_ros.core.probing import ProbingConfig
 from gpi_ros.core.scenario import make_adaptive_lqr, make_gpi_learner, make_offpolicy_learner
 from gpi_ros.nodes import cdr
+from gpi_ros.nodes.backlog import StateBacklog
 from gpi_ros.nodes.common import (declare_state_qos, declare_stream_qos, STATUS_QOS, accepted, declare, declare_cost, flat_matrix,
                                   rejected, spin)
 from gpi_ros_interfaces.msg import ForceCommand, GpiStatus, PlantState
@@ -156,7 +157,8 @@ class GpiControllerNode(Node):
         self.command_pub = self.create_publisher(ForceCommand, "command", qos)
         self.status_pub = self.create_publisher(GpiStatus, "gpi_status", STATUS_QOS)
         # raw CDR both ways (gpi_ros.nodes.cdr): no rosidl conversion per sample
-        self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos), raw=True)
+        state_sub = self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos), raw=True)
+        self.backlog = StateBacklog(state_sub)  # behind the plant: learn from every sample, answer the newest
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._last_seq = -1
         self._next_status = 0.0
@@ -175,12 +177,27 @@ class GpiControllerNode(Node):
 
     # -------------------------------------------------------------- control
     def _on_state(self, data: bytes) -> None:
+        """Every sample that queued up goes to the learner, in order; the newest one is answered."""
+        samples = self.backlog.take(data)
+        learned = [entry for entry in map(self._learn, samples) if entry is not None]
+        if not learned:
+            return
+        newest = learned[-1][0]
+        u_next = self.learner.act(newest.t, newest.x)
+        self.command_pub.publish(cdr.encode_command(newest.stamp, newest.seq, u_next.tolist(), self.name))
+        for msg, events in learned:  # after the command: diagnostics never delay control
+            self._announce(msg, events)
+        if len(samples) > 1:
+            self.get_logger().warning(f"{self.name}: {self.backlog.describe()}", throttle_duration_sec=5.0)
+
+    def _learn(self, data: bytes) -> tuple[cdr.StateView, list[LearnerEvent]] | None:
+        """One sample to the learner: the sample and the learner's events, or None if it is not used."""
         msg = cdr.read_state(data, self.get_logger())
         if msg is None:
             self.bad_messages += 1
-            return
+            return None
         if msg.seq <= self._last_seq:
-            return  # duplicate or stale sample
+            return None  # duplicate or stale sample
         x, u = msg.x, msg.u_applied
         if x.shape != (self.n,) or u.shape != (self.m,) or not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
             self.bad_messages += 1
@@ -188,7 +205,7 @@ class GpiControllerNode(Node):
                 f"ignored state seq {msg.seq}: expected {self.n} finite states and {self.m} finite inputs, "
                 f"got {x.shape[0]} and {u.shape[0]} (finite: {bool(np.all(np.isfinite(x)))})",
                 throttle_duration_sec=1.0)
-            return
+            return None
         self._last_seq = msg.seq
         t = msg.t
         events: list[LearnerEvent] = []
@@ -201,17 +218,24 @@ class GpiControllerNode(Node):
         else:
             self._paused = False
             events += self.learner.observe(t, x, u)
-        u_next = self.learner.act(t, x)
-        self.command_pub.publish(cdr.encode_command(msg.stamp, msg.seq, u_next.tolist(), self.name))
-        for event in events:  # after the command: diagnostics never delay control
+        return msg, events
+
+    def _announce(self, msg: cdr.StateView, events: list[LearnerEvent]) -> None:
+        """The learner's events of one sample on gpi_status (and the log), plus the periodic status."""
+        for event in events:
             if event.kind == GpiStatus.EVENT_STALLED:  # said once per learning episode by the learner
                 self.get_logger().warning(f"{self.name}: {event.reason}")
             if event.kind == "update" and self.weights_file and self.learner_type == "gpi":
                 save_weights(self.weights_file, event)  # saved before it is announced
             self._publish_status(msg, event.kind, event)
-        if t >= self._next_status:
-            self._next_status = t + self.status_period
+        if msg.t >= self._next_status:
+            self._next_status = msg.t + self.status_period
             self._publish_status(msg, GpiStatus.EVENT_STATUS, None)
+
+    def destroy_node(self) -> None:
+        if self.backlog.batches:
+            self.get_logger().warning(f"{self.name}: {self.backlog.describe()}")
+        super().destroy_node()
 
     def _publish_status(self, state: cdr.StateView, kind: str, event: LearnerEvent | None) -> None:
         status = GpiStatus()

@@ -17,6 +17,7 @@ from rclpy.node import Node
 from gpi_ros.core.controllers import LinearFeedback
 from gpi_ros.core.lqr import lqr
 from gpi_ros.nodes import cdr
+from gpi_ros.nodes.backlog import StateBacklog
 from gpi_ros.nodes.common import declare_state_qos, declare_stream_qos, declare, declare_cost, declare_plant, flat_matrix, spin
 from gpi_ros.core.errors import ConfigError
 from gpi_ros_interfaces.msg import ForceCommand, PlantState
@@ -46,14 +47,21 @@ class LqrControllerNode(Node):
         qos = declare_stream_qos(self)
         self.command_pub = self.create_publisher(ForceCommand, "command", qos)
         # raw CDR both ways (gpi_ros.nodes.cdr): no rosidl conversion per sample
-        self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos), raw=True)
+        state_sub = self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos), raw=True)
+        self.backlog = StateBacklog(state_sub)  # behind the plant: answer the newest sample only
         self.bad_messages = 0
         self.get_logger().info(f"lqr_controller {self.name!r}: K = {np.array2string(gain, precision=4)}")
 
     def _on_state(self, data: bytes) -> None:
-        msg = cdr.read_state(data, self.get_logger())
+        samples = self.backlog.take(data)
+        if len(samples) > 1:
+            self.get_logger().warning(f"{self.name}: {self.backlog.describe()}", throttle_duration_sec=5.0)
+        msg = None
+        while samples and msg is None:  # the newest sample that reads (a fixed law needs nothing else)
+            msg = cdr.read_state(samples.pop(), self.get_logger())
+            if msg is None:
+                self.bad_messages += 1
         if msg is None:
-            self.bad_messages += 1
             return
         x = msg.x
         if x.shape != (self.n,) or not np.all(np.isfinite(x)):
@@ -63,6 +71,12 @@ class LqrControllerNode(Node):
             return
         u = self.controller.act(msg.t, x).tolist()
         self.command_pub.publish(cdr.encode_command(msg.stamp, msg.seq, u, self.name))
+
+
+    def destroy_node(self) -> None:
+        if self.backlog.batches:
+            self.get_logger().warning(f"{self.name}: {self.backlog.describe()}")
+        super().destroy_node()
 
 
 def main(args=None) -> int:
