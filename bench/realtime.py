@@ -873,12 +873,15 @@ def _psi_some() -> float:
 
 
 def _kind(cmdline: list[str]) -> str:
-    text = " ".join(cmdline)
-    if "plant_sim.plant_node" in text:
+    """A child's role from its command line: ``python -m gpi_ros.entry_points EXECUTABLE ...``
+    (gpi_ros/process.py), ``python -m MODULE``, or a console script of that name."""
+    words = set(cmdline)
+    names = {Path(word).name for word in cmdline[:3]} | words
+    if names & {"plant_sim", "plant_sim.plant_node"}:
         return "plant"
-    if "gpi_controller" in text or "lqr_controller" in text:
+    if names & {"gpi_controller", "lqr_controller", "gpi_ros.nodes.gpi_controller", "gpi_ros.nodes.lqr_controller"}:
         return "controller"
-    if "gpi_ros.compose" in text:
+    if names & {"composed", "gpi_ros.compose"}:
         return "composed"
     return "other"
 

@@ -317,7 +317,35 @@ class PlantSimNode(Node):
 
     # ------------------------------------------------------------ callbacks
     def _on_command(self, data: bytes) -> None:
-        received = time.monotonic()
+        """A command through the executor (lockstep, and realtime when it is there before the tick)."""
+        with self.lock:
+            self._submit(data, time.time(), time.monotonic())
+
+    def _take_commands(self) -> int:
+        """Realtime loop, right before a step, under :attr:`lock`: take every command waiting in the
+        subscription (ros2_control reads its command buffers at ``update()`` the same way).
+
+        A command that arrived before the tick drives this step even when the executor's thread
+        is busy (a controller composed in this process, learning after it answered): waiting
+        for the executor to dispatch it would turn that into a missed period. Its arrival time
+        is the one the middleware stamped on reception. Returns the commands taken.
+        """
+        taken = 0
+        handle = self.command_sub.handle
+        offset = time.time() - time.monotonic()  # wall -> monotonic for the latency records
+        with handle:
+            while True:
+                message = handle.take_message(self.command_sub.msg_type, True)
+                if message is None:
+                    return taken
+                data, info = message
+                received = info.get("received_timestamp") or 0
+                received_wall = received * 1e-9 if received > 0 else time.time()
+                self._submit(data, received_wall, received_wall - offset)
+                taken += 1
+
+    def _submit(self, data: bytes, received_wall: float, received_mono: float) -> None:
+        """Decode one command and hand it to the simulator (the caller holds :attr:`lock`)."""
         try:
             source, state_seq, u = cdr.decode_command(data)
         except (cdr.CdrError, UnicodeDecodeError) as exc:
@@ -325,17 +353,16 @@ class PlantSimNode(Node):
             self.get_logger().warning(f"ignored a command that is not a ForceCommand: {exc}",
                                       throttle_duration_sec=1.0)
             return
-        with self.lock:
-            try:
-                due = self.sim.submit(source, state_seq, u, time.time())
-            except ConfigError as exc:
-                self._bad_commands += 1
-                self.get_logger().warning(f"ignored command from {source!r}: {exc}", throttle_duration_sec=1.0)
-                return
-            if source == self.sim.selected:
-                self.timing.answered(state_seq, received)
-            if due and self.mode == "lockstep" and self._started and not self._finished:
-                self._step()
+        try:
+            due = self.sim.submit(source, state_seq, u, received_wall)
+        except ConfigError as exc:
+            self._bad_commands += 1
+            self.get_logger().warning(f"ignored command from {source!r}: {exc}", throttle_duration_sec=1.0)
+            return
+        if source == self.sim.selected:
+            self.timing.answered(state_seq, received_mono)
+        if due and self.mode == "lockstep" and self._started and not self._finished:
+            self._step()
 
     def _on_inject_damage(self, request: InjectDamage.Request, response: InjectDamage.Response):
         try:
@@ -472,9 +499,10 @@ class PlantLoop(threading.Thread):
     """The realtime loop of one or more plants, on its own thread (the executor does only I/O).
 
     Each tick of :class:`plant_sim.schedule.TickSchedule` (absolute monotonic times, a sleep
-    until ``wake_margin`` before the tick, then polling) steps every plant under its
-    :attr:`PlantSimNode.lock` and publishes the samples; the command callbacks run on the
-    executor's thread meanwhile. Ends when every plant is finished or :meth:`stop` is called;
+    until ``wake_margin`` before the tick, then polling) takes every plant's waiting commands
+    from its subscription, steps it under its :attr:`PlantSimNode.lock` and publishes the
+    samples; the executor's thread serves the same subscription (whichever takes a command
+    first submits it) and the services meanwhile. Ends when every plant is finished or :meth:`stop` is called;
     an exception ends it and is kept in :attr:`error`.
     """
 
@@ -501,6 +529,7 @@ class PlantLoop(threading.Thread):
                 for plant in self.plants:
                     if not plant._finished:
                         with plant.lock:
+                            plant._take_commands()  # what arrived by now, even if the executor is busy
                             plant._step()
                 skipped = self.schedule.advance(time.monotonic())
                 if skipped:

@@ -90,14 +90,16 @@ def _run_bursts(controller, msgs, executor_kind="single"):
 def test_gpi_controller_learns_every_queued_sample_and_answers_the_newest(ros, executor_kind):
     steps = BURST * BURSTS
     traj, msgs = _states(steps)
-    options = {"initial_gain": np.array(K0), "T": 1.0, "n": 30}  # an update after 1.5 s
+    # windows of 1 s: an update after 1.5 s; no probing, so that an answer is -K x of one gain
+    options = {"initial_gain": np.array(K0), "T": 1.0, "n": 30, "probing": {"kind": "none"}}
     node = GpiControllerNode(namespace="/backlog_test", parameter_overrides=[
-        Parameter("initial_gain", value=K0[0]), Parameter("learner.T", value=1.0), Parameter("learner.n", value=30)])
+        Parameter("initial_gain", value=K0[0]), Parameter("learner.T", value=1.0), Parameter("learner.n", value=30),
+        Parameter("learner.probing.kind", value="none")])
     try:
         commands = _run_bursts(node, msgs, executor_kind)
         # one answer per burst (a burst may arrive split in two), each to the newest sample it had
         assert BURSTS <= len(commands) <= 2 * BURSTS
-        assert [c.state_seq for c in commands][-1] == steps - 1
+        assert commands[-1].state_seq == steps - 1
         assert node.backlog.unanswered == steps - len(commands)
         assert node.backlog.deepest > BURST // 2
         # the learner saw every sample: the same learner fed them offline one by one agrees
@@ -105,12 +107,20 @@ def test_gpi_controller_learns_every_queued_sample_and_answers_the_newest(ros, e
         offline = make_gpi_learner(options, B, Q, R)
         assert offline.config == node.learner.config
         stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in msgs]  # t as the node reads it
+        gains = [(0, offline.gain.copy())]  # (first sample the gain acts on, gain)
         for k in range(steps):
             offline.observe(stamps[k], traj.x[k], traj.u[k])
-        assert offline.iteration == node.learner.iteration > 0
-        np.testing.assert_allclose(node.learner.weights, offline.weights, rtol=1e-12, atol=1e-15)
-        # and its answer is the learner's policy at the newest sample
-        np.testing.assert_allclose(commands[-1].u, offline.act(stamps[-1], traj.x[steps - 1]), rtol=1e-12)
+            if not np.array_equal(offline.gain, gains[-1][1]):
+                gains.append((k, offline.gain.copy()))
+        assert offline.iteration == node.learner.iteration > 0 and len(gains) > 1
+        # a backlog is learned with observe_batch: the same sums in another order (1e-9 here offline too)
+        np.testing.assert_allclose(node.learner.weights, offline.weights, rtol=1e-7)
+        # behind the plant, the newest sample is answered first, with the policy of a learner that
+        # has seen at most the samples before it: -K x for a gain the learner had by then
+        for command in commands:
+            s = command.state_seq
+            candidates = [-K @ traj.x[s] for k, K in gains if k <= s]
+            assert any(np.allclose(command.u, u, rtol=1e-6, atol=1e-12) for u in candidates), s
     finally:
         node.destroy_node()
 

@@ -82,6 +82,18 @@ class WindowedLearner(ABC):
         """Earliest sample time at which the policy may change (``-inf``: the next sample)."""
         return self._next_boundary if self._x_prev is not None else -np.inf
 
+    def policy_fixed_at(self, t: float) -> bool:
+        """True when a sample at ``t`` cannot change the policy: it lies strictly inside the open
+        sub-interval, one regular step (``0 < dt <= max_gap``) after the last sample.
+
+        :meth:`observe` then only integrates it, so ``act(t, x)`` is the same before and after
+        ``observe(t, x, u)``: the controller nodes answer such a sample first and learn from it
+        after the command is out (the offline runner's fixed-gain blocks rest on the same fact,
+        :attr:`next_decision_time`).
+        """
+        return (self._x_prev is not None and t < self._next_boundary - TIME_TOLERANCE
+                and 0.0 < t - self._t_prev <= self.max_gap)
+
     @property
     def probing_active(self) -> bool:
         """True while the probing signal is on (then the policy is not a pure gain)."""

@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 
 import numpy as np
 from rclpy.node import Node
@@ -98,6 +99,10 @@ PROBING_PARAMS = {name: (getattr(_PROBE, name), f"probing: {name}") for name in 
 LEARNER_TYPES = ("gpi", "offpolicy", "adaptive_lqr")
 
 
+#: seconds between two log lines about samples that queued up behind the controller
+BACKLOG_LOG_PERIOD = 5.0
+
+
 class GpiControllerNode(Node):
     """Feeds every state sample to the learner and answers it with the learner's policy."""
 
@@ -163,6 +168,9 @@ class GpiControllerNode(Node):
         self._last_seq = -1
         self._next_status = 0.0
         self._paused = False
+        self._backlog_logged = -math.inf
+        self._last_msg: cdr.StateView | None = None
+        self._last_t = -math.inf
         self.bad_messages = 0
         self.get_logger().info(f"gpi_controller {self.name!r}: {self.learner_type} learner, "
                                f"T={self.learner.config.T:g} n={self.learner.config.n}, probing "
@@ -177,21 +185,50 @@ class GpiControllerNode(Node):
 
     # -------------------------------------------------------------- control
     def _on_state(self, data: bytes) -> None:
-        """Every sample that queued up goes to the learner, in order; the newest one is answered."""
-        samples = self.backlog.take(data)
-        learned = [entry for entry in map(self._learn, samples) if entry is not None]
-        if not learned:
-            return
-        newest = learned[-1][0]
-        u_next = self.learner.act(newest.t, newest.x)
-        self.command_pub.publish(cdr.encode_command(newest.stamp, newest.seq, u_next.tolist(), self.name))
-        for msg, events in learned:  # after the command: diagnostics never delay control
-            self._announce(msg, events)
-        if len(samples) > 1:
-            self.get_logger().warning(f"{self.name}: {self.backlog.describe()}", throttle_duration_sec=5.0)
+        """Every sample goes to the learner, in order; the newest one is answered, as early as it can be.
 
-    def _learn(self, data: bytes) -> tuple[cdr.StateView, list[LearnerEvent]] | None:
-        """One sample to the learner: the sample and the learner's events, or None if it is not used."""
+        - A sample that cannot change the policy (inside a sub-interval, the learner's
+          ``policy_fixed_at``: 29 of 30 samples and more) is answered first and learned from after
+          the command is out. The command is the one the offline runner's order gives.
+        - A sample that may change it (a sub-interval or window end, a state reset, the first
+          sample) is learned from first, then answered: the offline runner's order.
+        - Behind the plant (samples queued after a stall): the newest is answered at once with the
+          current policy and the backlog is learned from in one batch after it
+          (``observe_batch``: the same data, a fraction of the per-sample cost), so that one
+          stall does not become a cascade of late periods.
+
+        A realtime plant takes the command from its subscription at its next tick even while this
+        callback is still learning (:meth:`plant_sim.plant_node.PlantSimNode._take_commands`).
+        """
+        samples = self.backlog.take(data)
+        msgs = [msg for msg in map(self._accept, samples) if msg is not None]
+        if not msgs:
+            return
+        newest = msgs[-1]
+        if len(msgs) > 1 or self._policy_fixed_at(newest):
+            self._answer(newest)
+            events = self._learn(msgs)
+        else:
+            events = self._learn(msgs)
+            self._answer(newest)
+        self._announce(events)
+        if len(samples) > 1:
+            now = time.monotonic()  # rclpy's throttled logging inspects the caller on every call: too slow here
+            if now - self._backlog_logged > BACKLOG_LOG_PERIOD:
+                self._backlog_logged = now
+                self.get_logger().warning(f"{self.name}: {self.backlog.describe()}")
+
+    def _policy_fixed_at(self, msg: cdr.StateView) -> bool:
+        """Whether learning from ``msg`` cannot change the command for it (see :meth:`_on_state`)."""
+        if self.honor_reset and msg.flags & FLAG_STATE_RESET:
+            return False
+        if self._paper_mode and msg.seq > 0 and msg.controller != self.name:
+            return False  # paper mode pauses on another controller's force (an interrupt)
+        fixed = getattr(self.learner, "policy_fixed_at", None)
+        return bool(fixed is not None and fixed(msg.t))
+
+    def _accept(self, data: bytes) -> cdr.StateView | None:
+        """Decode and check one sample; None (counted in ``bad_messages``) if it cannot be used."""
         msg = cdr.read_state(data, self.get_logger())
         if msg is None:
             self.bad_messages += 1
@@ -199,7 +236,7 @@ class GpiControllerNode(Node):
         if msg.seq <= self._last_seq:
             return None  # duplicate or stale sample
         x, u = msg.x, msg.u_applied
-        if x.shape != (self.n,) or u.shape != (self.m,) or not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+        if x.shape != (self.n,) or u.shape != (self.m,) or not (np.isfinite(x).all() and np.isfinite(u).all()):
             self.bad_messages += 1
             self.get_logger().warning(
                 f"ignored state seq {msg.seq}: expected {self.n} finite states and {self.m} finite inputs, "
@@ -207,30 +244,70 @@ class GpiControllerNode(Node):
                 throttle_duration_sec=1.0)
             return None
         self._last_seq = msg.seq
-        t = msg.t
-        events: list[LearnerEvent] = []
-        if self.honor_reset and msg.flags & FLAG_STATE_RESET:
-            events += self.learner.notify_state_reset(t)
-        if getattr(self.learner.config, "mode", "") == "paper" and msg.seq > 0 and msg.controller != self.name:
-            if not self._paused:  # on-policy rows only: pause while another force is applied
-                self._paused = True
-                events.append(self.learner.interrupt(t, f"paused: force applied by {msg.controller or 'nobody'}"))
-        else:
-            self._paused = False
-            events += self.learner.observe(t, x, u)
-        return msg, events
+        return msg
 
-    def _announce(self, msg: cdr.StateView, events: list[LearnerEvent]) -> None:
-        """The learner's events of one sample on gpi_status (and the log), plus the periodic status."""
-        for event in events:
+    def _answer(self, msg: cdr.StateView) -> None:
+        """The policy's command for ``msg``, eq. (14)."""
+        u_next = self.learner.act(msg.t, msg.x)
+        self.command_pub.publish(cdr.encode_command(msg.stamp, msg.seq, u_next.tolist(), self.name))
+
+    def _learn(self, msgs: list[cdr.StateView]) -> list[tuple[cdr.StateView, LearnerEvent]]:
+        """Feed consecutive samples to the learner; its events, each with the sample it came from.
+
+        Runs of plain samples go to ``observe_batch`` together; a state reset and a force applied
+        by another controller (paper mode: on-policy rows only, so learning pauses) are handled
+        per sample, as the offline runner does.
+        """
+        out: list[tuple[cdr.StateView, LearnerEvent]] = []
+        run: list[cdr.StateView] = []
+
+        def feed() -> None:
+            if not run:
+                return
+            if len(run) == 1:
+                events = self.learner.observe(run[0].t, run[0].x, run[0].u_applied)
+            else:
+                events = self.learner.observe_batch(np.array([m.t for m in run]), np.array([m.x for m in run]),
+                                                     np.array([m.u_applied for m in run]))
+            at = {m.t: m for m in run}
+            out.extend((at.get(event.t, run[-1]), event) for event in events)
+            run.clear()
+
+        paper = self._paper_mode
+        for msg in msgs:
+            if self.honor_reset and msg.flags & FLAG_STATE_RESET:
+                feed()
+                out.extend((msg, event) for event in self.learner.notify_state_reset(msg.t))
+            if paper and msg.seq > 0 and msg.controller != self.name:
+                feed()
+                if not self._paused:
+                    self._paused = True
+                    out.append((msg, self.learner.interrupt(msg.t, f"paused: force applied by "
+                                                                   f"{msg.controller or 'nobody'}")))
+                continue
+            self._paused = False
+            run.append(msg)
+        feed()
+        self._last_msg, self._last_t = msgs[-1], msgs[-1].t
+        return out
+
+    def _announce(self, events: list[tuple[cdr.StateView, LearnerEvent]]) -> None:
+        """The learner's events on gpi_status (and in the log when the learner is stalled), then the
+        periodic status when it is due; called after the command is out."""
+        for msg, event in events:
             if event.kind == GpiStatus.EVENT_STALLED:  # said once per learning episode by the learner
                 self.get_logger().warning(f"{self.name}: {event.reason}")
             if event.kind == "update" and self.weights_file and self.learner_type == "gpi":
                 save_weights(self.weights_file, event)  # saved before it is announced
             self._publish_status(msg, event.kind, event)
-        if msg.t >= self._next_status:
-            self._next_status = msg.t + self.status_period
-            self._publish_status(msg, GpiStatus.EVENT_STATUS, None)
+        t = self._last_t
+        if t >= self._next_status:
+            self._next_status = t + self.status_period
+            self._publish_status(self._last_msg, GpiStatus.EVENT_STATUS, None)
+
+    @property
+    def _paper_mode(self) -> bool:
+        return getattr(self.learner.config, "mode", "") == "paper"
 
     def destroy_node(self) -> None:
         if self.backlog.batches:
