@@ -118,7 +118,8 @@ def _part_partition(work: Path, args) -> None:
                 (" (on the fail-safe until the switch)" if g.held_until_switch else " (DROVE BEFORE THE SWITCH)")
             print(f"| {g.planned_s:g} s | {entered} | {_s(g.drives_again_after_s)}{held} | {events} |")
         print(f"\nrecorder on the logger: {result.samples} states, {result.missing_states} missing; the learner "
-              f"never received {len(result.unanswered)} seq range(s) {result.unanswered[:4]}; learner restarts "
+              f"got {result.not_received.received} samples and never received {result.not_received.gaps} seq range(s) "
+              f"{result.not_received.ranges[:4]} (its own count); learner restarts "
               f"(change detections): {len(result.restarts)} {result.restarts[:3]}; fail-safe samples outside the "
               f"partitions (machine stalls > {1e3 * timeout:g} ms): {result.spurious_failsafe}; missed periods "
               f"{result.missed}\n")
@@ -139,8 +140,8 @@ def _part_loss(work: Path, args) -> None:
     print(f"## 3. Packet loss on the workstation's link (each direction; {args.rate:g} Hz, {duration:g} s, "
           "failsafe.timeout 0.25 s)\n")
     print("| learner | loss | frames dropped (from / to ws) | gain error vs K* | updates / restarts | stable | "
-          "fail-safe share | missed periods | latency p50 / p99 | every answer p50 / p99 | samples the learner "
-          "never got (after its first) |")
+          "fail-safe share | missed periods | latency p50 / p99 | every answer p50 / p99 | seq ranges the learner "
+          "never got (after its first; its own count) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     runs = [(learner, level, None) for learner in ("gpi", "offpolicy") for level in levels]
     runs.append(("lqr", 10, "default"))
@@ -155,8 +156,9 @@ def _part_loss(work: Path, args) -> None:
         print(f"| {name} | {level} % | {r.dropped_packets.get('from_host', 0)} / {r.dropped_packets.get('to_host', 0)} | "
               f"{err} | {r.updates} / {r.restarts} | {'yes' if r.stable else 'NO'} | {100 * r.failsafe_share:.1f} % | "
               f"{r.missed} of {r.samples} | {r.latency_ms[0]:.2f} / {r.latency_ms[1]:.1f} ms | "
-              f"{r.answer_ms[0]:.1f} / {r.answer_ms[1]:.0f} ms | {r.unanswered} (first answered: seq "
-              f"{r.first_answered}) |", flush=True)
+              f"{r.answer_ms[0]:.1f} / {r.answer_ms[1]:.0f} ms | "
+              f"{'-' if r.not_received is None else f'{r.not_received.gaps} (first received: seq {r.not_received.first_seq})'} |",
+              flush=True)
 
 
 def _default_heartbeat_profile(work: Path) -> Path:

@@ -15,6 +15,7 @@ the fault times), flags and ``controller`` of every state, the commands and the 
 from __future__ import annotations
 
 import copy
+import ast
 import math
 import os
 import re
@@ -311,32 +312,36 @@ def read_statuses(bag: Path, ns: str) -> list:
     return [m.msg for m in read_bag(bag, [f"{ns}/gpi_status"])]
 
 
-def read_command_seqs(bag: Path, ns: str, source: str) -> np.ndarray:
-    """The distinct ``state_seq`` answered by ``source`` on ``NS/command``, sorted."""
-    return np.unique(np.array([m.msg.state_seq for m in read_bag(bag, [f"{ns}/command"]) if m.msg.source == source],
-                              np.int64))
+RECEPTION_LINE = re.compile(r"\]: (?P<name>\S+): learned from (?P<received>\d+) state samples"
+                            r"(?: \(seq (?P<first>\d+)-(?P<last>\d+)\); never received (?P<gaps>\d+) seq range\(s\)"
+                            r"(?:: (?P<ranges>\[.*\]))?)?")
 
 
-def unanswered_seqs(states: States, answered: np.ndarray) -> np.ndarray:
-    """State seqs between the first one answered and the last published that got no recorded answer.
+@dataclass
+class Reception:
+    """What a controller's learner received, from the line it logs at shutdown
+    (``GpiControllerNode.reception``): it answers only the newest of samples that queued up, so
+    the recorded commands do not tell which samples reached the learner."""
 
-    Samples before the first answer are not counted: under packet loss the reader may complete
-    its discovery of the plant's writer a few samples after the plant started (a volatile reader
-    starts with what the writer sends after that), which delays the start but leaves no gap.
-    """
-    if answered.size == 0:
-        return states.seq[:-1]
-    return np.setdiff1d(states.seq[(states.seq >= answered[0]) & (states.seq < states.seq[-1])], answered)
+    received: int
+    first_seq: int
+    last_seq: int
+    gaps: int                            #: seq ranges between its first and last sample it never got
+    ranges: list[tuple[int, int]]        #: the first 8 of them
 
 
-def _ranges(values: np.ndarray) -> list[tuple[int, int]]:
-    """Consecutive runs ``(first, last)`` of sorted integers."""
-    if values.size == 0:
-        return []
-    breaks = np.flatnonzero(np.diff(values) != 1)
-    starts = np.r_[values[0], values[breaks + 1]]
-    ends = np.r_[values[breaks], values[-1]]
-    return [(int(a), int(b)) for a, b in zip(starts, ends)]
+def read_reception(log_dir: Path, name: str) -> Reception:
+    """The reception line of controller ``name`` in the logs of ``log_dir``; raises
+    :class:`NetworkRunError` if no log has it (the controller did not shut down cleanly)."""
+    for path in sorted(Path(log_dir).rglob("*.log")):
+        for match in RECEPTION_LINE.finditer(path.read_text(errors="replace")):
+            if match["name"] != name:
+                continue
+            if match["first"] is None:
+                return Reception(0, -1, -1, 0, [])
+            ranges = [tuple(r) for r in ast.literal_eval(match["ranges"])] if match["ranges"] else []
+            return Reception(int(match["received"]), int(match["first"]), int(match["last"]), int(match["gaps"]), ranges)
+    raise NetworkRunError(f"no reception line of controller {name!r} in the logs of {log_dir}")
 
 
 # --------------------------------------------------------------------------- the one loop
@@ -397,7 +402,7 @@ class PartitionResult:
     latch: bool
     samples: int
     missing_states: int                  #: state samples the recorder lost (reliable: must be 0)
-    unanswered: list[tuple[int, int]]    #: seq ranges the controller never answered (it never received them)
+    not_received: Reception              #: what the learner received (its seq gaps: must be none)
     spurious_failsafe: int               #: fail-safe samples outside the partitions (machine stalls)
     restarts: list[tuple[float, str]]    #: learner restarts (change detections) in the whole run
     missed: int
@@ -455,10 +460,9 @@ def measure_partitions(work: Path, gaps: Sequence[float] = (0.1, 1.0, 10.0), rat
         t0, t1 = t_of_wall(down), t_of_wall(up) + 3.0
         results.append(GapResult(gap, down, up, entered, already, again,
                                  [e for e in events if t0 <= e[0] <= t1], held))
-    answered = read_command_seqs(record.bag, ns, "gpi")
-    unanswered = unanswered_seqs(states, answered)
     return PartitionResult(results, failsafe_timeout, latch, len(states.seq),
-                           int(states.seq[-1] - states.seq[0] + 1 - len(states.seq)), _ranges(unanswered),
+                           int(states.seq[-1] - states.seq[0] + 1 - len(states.seq)),
+                           read_reception(record.log_dir, "gpi"),
                            int(np.count_nonzero(failsafe & ~inside)),
                            [(t, r) for t, kind, r in events if kind == "restart"],
                            int(record.stats[ns]["missed_periods"]), record.bag)
@@ -490,8 +494,7 @@ class LossResult:
     answer_ms: tuple[float, float]
     dropped_packets: dict[str, int]
     missing_states: int
-    unanswered: int                     #: samples after its first answer the learner never answered (0: complete)
-    first_answered: int                 #: first state seq the learner answered (> 0: discovery finished late)
+    not_received: Reception | None      #: what the learner received (its seq gaps: 0 = complete); None for lqr
 
 
 def measure_loss(work: Path, percent: float, learner: str = "gpi", rate_hz: float = 1000.0, duration: float = 15.0,
@@ -513,7 +516,6 @@ def measure_loss(work: Path, percent: float, learner: str = "gpi", rate_hz: floa
     if statuses:
         K = np.asarray(statuses[-1].gain, float).reshape(statuses[-1].gain_rows, statuses[-1].gain_cols)
         error = float(np.linalg.norm(K - K_star) / np.linalg.norm(K_star))
-    answered = read_command_seqs(record.bag, ns, learner)
     s = record.stats[ns]
     lat, ans = s["latency_us"], s["answer_latency_us"]
     failsafe = (states.flags & FLAG_FAILSAFE) != 0
@@ -525,7 +527,7 @@ def measure_loss(work: Path, percent: float, learner: str = "gpi", rate_hz: floa
                       stable,
                       (1e-3 * lat["p50"], 1e-3 * lat["p99"]), (1e-3 * ans["p50"], 1e-3 * ans["p99"]), dropped,
                       int(states.seq[-1] - states.seq[0] + 1 - len(states.seq)),
-                      int(unanswered_seqs(states, answered).size), int(answered[0]) if answered.size else -1)
+                      None if learner == "lqr" else read_reception(record.log_dir, learner))
 
 
 # ------------------------------------------------------------------------ workstation crash

@@ -62,12 +62,13 @@ def test_partition_of_the_workstation_hands_over_to_the_failsafe_and_back(tmp_pa
     result = netfaults.measure_partitions(tmp_path, gaps=(1.0,), rate_hz=200.0, failsafe_timeout=timeout,
                                           first_at=5.0, settle=4.0, domain_id=DOMAIN)
     gap = result.gaps[0]
-    print(gap, result.unanswered, result.restarts, result.spurious_failsafe)
+    print(gap, result.not_received, result.restarts, result.spurious_failsafe)
     assert gap.failsafe_after_s is not None and gap.failsafe_after_s <= timeout + 0.05   # the bound
     assert gap.drives_again_after_s is not None and gap.drives_again_after_s <= 1.0
     assert result.restarts == []            # a cut is not a damage: no change detection, no restart from W0
     assert result.missing_states == 0       # the recorder on the logger lost nothing
-    assert result.unanswered == []          # the reliable history reached the learner after the cut
+    # the reliable history reached the learner after the cut (its own count: it answers only the newest of a backlog)
+    assert result.not_received.gaps == 0 and result.not_received.received > 0
     # `gpi-ros analyze` shows the fail-safe interval and the controller's silence around the cut
     summary = analyze([result.bag], tmp_path / "analysis")
     block = summary["controllers"]["gpi"]
@@ -84,7 +85,7 @@ def test_ten_percent_loss_keeps_the_learner_exact(tmp_path):
     result = netfaults.measure_loss(tmp_path, 10, "gpi", rate_hz=200.0, duration=10.0, domain_id=DOMAIN)
     print(result)
     assert result.dropped_packets.get("from_host", 0) > 0 and result.dropped_packets.get("to_host", 0) > 0
-    assert result.unanswered == 0 and result.missing_states == 0  # reliable repair: every sample arrived
+    assert result.not_received.gaps == 0 and result.missing_states == 0  # reliable repair: every sample arrived
     assert result.stable and result.restarts == 0
     assert result.gain_error is not None and result.gain_error <= 0.01  # K* within 1 %
     assert result.failsafe_share <= 0.1

@@ -169,6 +169,9 @@ class GpiControllerNode(Node):
         self._next_status = 0.0
         self._paused = False
         self._backlog_logged = -math.inf
+        self.received = 0  # samples the learner got, and the seq ranges between them it never got
+        self.first_seq = -1
+        self.not_received: list[tuple[int, int]] = []
         self._last_msg: cdr.StateView | None = None
         self._last_t = -math.inf
         self.bad_messages = 0
@@ -243,7 +246,12 @@ class GpiControllerNode(Node):
                 f"got {x.shape[0]} and {u.shape[0]} (finite: {bool(np.all(np.isfinite(x)))})",
                 throttle_duration_sec=1.0)
             return None
+        if self._last_seq >= 0 and msg.seq > self._last_seq + 1:
+            self.not_received.append((self._last_seq + 1, msg.seq - 1))  # seqs the learner never got
+        elif self._last_seq < 0:
+            self.first_seq = msg.seq
         self._last_seq = msg.seq
+        self.received += 1
         return msg
 
     def _answer(self, msg: cdr.StateView) -> None:
@@ -309,7 +317,17 @@ class GpiControllerNode(Node):
     def _paper_mode(self) -> bool:
         return getattr(self.learner.config, "mode", "") == "paper"
 
+    def reception(self) -> str:
+        """What the learner received: the line the controller logs when it shuts down
+        (:func:`gpi_ros.netfaults.read_reception` parses it)."""
+        if not self.received:
+            return f"{self.name}: learned from 0 state samples"
+        ranges = f": {self.not_received[:8]}" if self.not_received else ""
+        return (f"{self.name}: learned from {self.received} state samples (seq {self.first_seq}-{self._last_seq}); "
+                f"never received {len(self.not_received)} seq range(s){ranges}")
+
     def destroy_node(self) -> None:
+        self.get_logger().info(self.reception())
         if self.backlog.batches:
             self.get_logger().warning(f"{self.name}: {self.backlog.describe()}")
         super().destroy_node()

@@ -1,0 +1,128 @@
+"""What CPython and rclpy cost per 1 kHz period on this machine, before any of the stack's work.
+
+Usage::
+
+    ROS_DOMAIN_ID=<id> .venv/bin/python bench/python_floor.py [--periods 3000]
+
+Two floors of the composed 1 kHz loop (docs/benchmarks.md, miss class 5), printed as a table:
+
+1. **Wake penalty**: the same small piece of Python/numpy work (50 products ``x @ Q @ x`` of a
+   4-vector) timed back to back, after a 1 ms busy wait and after ``time.sleep(0.001)``. A
+   loop that sleeps between its periods runs its Python at the second speed.
+2. **One-process ping-pong**: two rclpy nodes in one process on rclpy's EventsExecutor (the
+   composed stack's), a thread publishing a ``std_msgs/UInt64`` at each 1 kHz tick (sleep, then
+   poll the last 0.3 ms, as the plant loop does) and a callback answering it: the round trip
+   with no work at all, and the share over one period.
+
+Exit code 0 whatever the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import threading
+import time
+
+import numpy as np
+
+
+def wake_penalty(periods: int) -> dict[str, np.ndarray]:
+    """Microseconds of the same work back to back, after a 1 ms busy wait, after a 1 ms sleep."""
+    Q, x = np.eye(4), np.ones(4)
+
+    def work() -> float:
+        s = 0.0
+        for _ in range(50):
+            s += x @ Q @ x
+        return s
+
+    out = {}
+    for mode in ("back to back", "after 1 ms busy wait", "after sleep(0.001)"):
+        d = np.empty(periods)
+        for i in range(periods):
+            if mode == "after 1 ms busy wait":
+                end = time.perf_counter() + 1e-3
+                while time.perf_counter() < end:
+                    pass
+            elif mode == "after sleep(0.001)":
+                time.sleep(0.001)
+            t0 = time.perf_counter()
+            work()
+            d[i] = time.perf_counter() - t0
+        out[mode] = d[100:] * 1e6
+    return out
+
+
+def ping_pong(periods: int) -> np.ndarray:
+    """Round trips (µs) of a paced 1 kHz ping-pong between two nodes of one process."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import UInt64
+
+    sys.setswitchinterval(1e-4)  # as the plant processes
+    rclpy.init()
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+    ping, pong = rclpy.create_node("floor_ping"), rclpy.create_node("floor_pong")
+    answer = pong.create_publisher(UInt64, "floor_pong", qos)
+    pong.create_subscription(UInt64, "floor_ping", answer.publish, qos)
+    sent, received = np.zeros(periods), np.full(periods, np.nan)
+    ping.create_subscription(UInt64, "floor_pong", lambda m: received.__setitem__(m.data, time.monotonic()), qos)
+    publisher = ping.create_publisher(UInt64, "floor_ping", qos)
+    executor = EventsExecutor()
+    executor.add_node(ping)
+    executor.add_node(pong)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
+    deadline = time.monotonic() + 10.0
+    while publisher.get_subscription_count() < 1 or answer.get_subscription_count() < 1:
+        if time.monotonic() > deadline:
+            raise SystemExit("ping-pong: the two nodes did not match within 10 s")
+        time.sleep(0.05)
+    msg = UInt64()
+    start = time.monotonic() + 0.1
+    for k in range(periods):
+        tick = start + k * 1e-3
+        while time.monotonic() < tick - 3e-4:
+            time.sleep(max(0.0, tick - 3e-4 - time.monotonic()))
+        while time.monotonic() < tick:
+            time.sleep(0)
+        msg.data = k
+        sent[k] = time.monotonic()
+        publisher.publish(msg)
+    time.sleep(0.5)
+    stop.set()
+    spinner.join(timeout=2.0)
+    rclpy.try_shutdown()
+    rtt = (received - sent) * 1e6
+    return rtt
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--periods", type=int, default=3000, help="periods of each measurement (default 3000)")
+    args = parser.parse_args()
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    print(f"load average: {' '.join(open('/proc/loadavg').read().split()[:3])}")
+    print("\n| wake penalty (same work) | p50 µs | p90 µs | p99 µs |\n|---|---|---|---|")
+    for mode, d in wake_penalty(args.periods).items():
+        print(f"| {mode} | {np.percentile(d, 50):.0f} | {np.percentile(d, 90):.0f} | {np.percentile(d, 99):.0f} |")
+    rtt = ping_pong(args.periods)
+    ok = rtt[np.isfinite(rtt)]
+    print("\n| one-process rclpy ping-pong at 1 kHz (EventsExecutor) | answered | p50 µs | p90 µs | p99 µs | max µs "
+          "| round trips > 1 ms |\n|---|---|---|---|---|---|---|")
+    print(f"| no work | {ok.size} of {rtt.size} | {np.percentile(ok, 50):.0f} | {np.percentile(ok, 90):.0f} | "
+          f"{np.percentile(ok, 99):.0f} | {ok.max():.0f} | {100 * np.mean(ok > 1000):.2f} % |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
