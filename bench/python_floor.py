@@ -2,7 +2,8 @@
 
 Usage::
 
-    ROS_DOMAIN_ID=<id> .venv/bin/python bench/python_floor.py [--periods 3000]
+    ROS_DOMAIN_ID=<id> .venv/bin/python bench/python_floor.py [--periods 3000] [--rate 1000]
+    ROS_DOMAIN_ID=<id> .venv/bin/python bench/python_floor.py --pingpong-json   # what bench/realtime.py runs
 
 Two floors of the composed 1 kHz loop (docs/benchmarks.md, miss class 5), printed as a table:
 
@@ -20,6 +21,7 @@ Exit code 0 whatever the numbers.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import threading
@@ -55,8 +57,8 @@ def wake_penalty(periods: int) -> dict[str, np.ndarray]:
     return out
 
 
-def ping_pong(periods: int) -> np.ndarray:
-    """Round trips (µs) of a paced 1 kHz ping-pong between two nodes of one process."""
+def ping_pong(periods: int, rate_hz: float = 1000.0) -> np.ndarray:
+    """Round trips (µs) of a ping-pong paced at ``rate_hz`` between two nodes of one process (NaN: lost)."""
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -90,7 +92,7 @@ def ping_pong(periods: int) -> np.ndarray:
     msg = UInt64()
     start = time.monotonic() + 0.1
     for k in range(periods):
-        tick = start + k * 1e-3
+        tick = start + k / rate_hz
         while time.monotonic() < tick - 3e-4:
             time.sleep(max(0.0, tick - 3e-4 - time.monotonic()))
         while time.monotonic() < tick:
@@ -106,21 +108,36 @@ def ping_pong(periods: int) -> np.ndarray:
     return rtt
 
 
+def pingpong_summary(rtt: np.ndarray, rate_hz: float) -> dict:
+    """The figures bench/realtime.py puts next to a composed run."""
+    ok = rtt[np.isfinite(rtt)]
+    over = float(100 * np.mean(ok > 1e6 / rate_hz)) if ok.size else float("nan")
+    pct = (lambda q: float(np.percentile(ok, q)) if ok.size else float("nan"))
+    return {"rate_hz": rate_hz, "rounds": int(rtt.size), "answered": int(ok.size), "p50": pct(50), "p99": pct(99),
+            "max": float(ok.max()) if ok.size else float("nan"), "over_period_pct": over}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--periods", type=int, default=3000, help="periods of each measurement (default 3000)")
+    parser.add_argument("--rate", type=float, default=1000.0, help="ping-pong rate (Hz, default 1000)")
+    parser.add_argument("--pingpong-json", action="store_true", help="only the ping-pong, as one JSON line")
     args = parser.parse_args()
+    if args.periods < 200 or args.rate <= 0:
+        parser.error("expected --periods >= 200 and --rate > 0")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if args.pingpong_json:
+        print(json.dumps(pingpong_summary(ping_pong(args.periods, args.rate), args.rate)))
+        return 0
     print(f"load average: {' '.join(open('/proc/loadavg').read().split()[:3])}")
     print("\n| wake penalty (same work) | p50 µs | p90 µs | p99 µs |\n|---|---|---|---|")
     for mode, d in wake_penalty(args.periods).items():
         print(f"| {mode} | {np.percentile(d, 50):.0f} | {np.percentile(d, 90):.0f} | {np.percentile(d, 99):.0f} |")
-    rtt = ping_pong(args.periods)
-    ok = rtt[np.isfinite(rtt)]
-    print("\n| one-process rclpy ping-pong at 1 kHz (EventsExecutor) | answered | p50 µs | p90 µs | p99 µs | max µs "
-          "| round trips > 1 ms |\n|---|---|---|---|---|---|---|")
-    print(f"| no work | {ok.size} of {rtt.size} | {np.percentile(ok, 50):.0f} | {np.percentile(ok, 90):.0f} | "
-          f"{np.percentile(ok, 99):.0f} | {ok.max():.0f} | {100 * np.mean(ok > 1000):.2f} % |")
+    s = pingpong_summary(ping_pong(args.periods, args.rate), args.rate)
+    print(f"\n| one-process rclpy ping-pong at {args.rate:g} Hz (EventsExecutor) | answered | p50 µs | p99 µs | max µs "
+          "| round trips > 1 period |\n|---|---|---|---|---|---|")
+    print(f"| no work | {s['answered']} of {s['rounds']} | {s['p50']:.0f} | {s['p99']:.0f} | {s['max']:.0f} | "
+          f"{s['over_period_pct']:.2f} % |")
     return 0
 
 

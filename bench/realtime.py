@@ -263,6 +263,8 @@ def run_setting(setting: Setting, workdir: Path) -> dict:
                              setting.depth or DEFAULT_DEPTH, timeout=60.0, out_dir=run_dir,
                              paced_rounds=int(min(PACED_ROUNDS, PACED_SECONDS * setting.rate_hz)),
                              gap=1.0 / setting.rate_hz)
+    if setting.composed:  # the composed stack's own floor: two nodes of one process, no work
+        floor["one_process"] = one_process_floor(setting.rate_hz)
     stack, stats_files = make_stack(setting, run_dir)
     sampler = CpuSampler()
     load_before = _loadavg()
@@ -507,6 +509,21 @@ def summarize(setting: Setting, stats: list[dict], sampler: CpuSampler, floor: d
     return row
 
 
+def one_process_floor(rate_hz: float) -> dict:
+    """bench/python_floor.py's one-process ping-pong at ``rate_hz`` (3 s, at most 3000 rounds), in a
+    process of its own: the round trip of two rclpy nodes sharing one process and executor with no
+    work at all, and the share of round trips longer than a period. {} if it failed."""
+    periods = int(max(200, min(3000, 3 * rate_hz)))
+    try:
+        done = subprocess.run([sys.executable, str(Path(__file__).with_name("python_floor.py")), "--pingpong-json",
+                               "--rate", str(rate_hz), "--periods", str(periods)],
+                              capture_output=True, text=True, timeout=60)
+        return json.loads(done.stdout.strip().splitlines()[-1])
+    except (subprocess.TimeoutExpired, ValueError, IndexError) as exc:
+        print(f"    one-process floor failed: {exc}", flush=True)
+        return {}
+
+
 def stall_floor(seconds: float) -> dict:
     """Busy loop of ``seconds``: the gaps between consecutive clock reads (scheduling stalls).
 
@@ -720,7 +737,9 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
                 "*floor* = raw two-process ping-pong RTT median/p99 (µs, same executor and QoS, back to "
                 "back, measured right before the run); *paced floor* = the same ping-pong with one round "
                 "trip per control period and both processes idle in between (at most "
-                f"{PACED_ROUNDS} rounds or {PACED_SECONDS:g} s); *CPU* = % of one core per process over the "
+                f"{PACED_ROUNDS} rounds or {PACED_SECONDS:g} s); composed runs add *1p*: two nodes of one process "
+                "on one EventsExecutor, a thread pinging at the run's rate, no work (bench/python_floor.py, 3 s), "
+                "its round trip median/p99 and the share of round trips longer than a period; *CPU* = % of one core per process over the "
                 "stepping window (several processes of a kind: mean per process); *others* = CPU of every "
                 "other process on the machine in that window, in cores (a process that lived less than the "
                 "0.5 s between two samples is not counted); "
@@ -758,9 +777,17 @@ def _table(rows: list[dict], table: str) -> list[str]:
             f"{r['missed_pct']:.2f} ({r['late']}/{r['skipped']} of {r['due']}) | {c_text} | {c_ratio} | "
             f"{lat['p50']:.0f}/{lat['p99']:.0f}/{lat['max']:.0f} | "
             f"{every['p50']:.0f}/{every['p99']:.0f}/{every['max']:.0f} | {ratio} | {f['p50']:.0f}/{f['p99']:.0f} | "
-            f"{paced['p50']:.0f}/{paced['p99']:.0f} | "
+            f"{paced['p50']:.0f}/{paced['p99']:.0f}{_one_process(r['floor'])} | "
             f"{plant} | {ctrl} | {100 * r['cpu_total']:.0f} % | {r['others']:.2f} | {100 * r['pressure']:.0f} % |")
     return lines
+
+
+def _one_process(floor: dict) -> str:
+    """The composed runs' one-process ping-pong floor, appended to the paced floor cell."""
+    one = floor.get("one_process") or {}
+    if not one:
+        return ""
+    return f"; 1p {one['p50']:.0f}/{one['p99']:.0f}, {one['over_period_pct']:.2f} % > period"
 
 
 def _cpu(kind: dict | None, composed: dict | None) -> str:
@@ -792,7 +819,10 @@ def _goals(runs: list[dict], quick: bool) -> list[str]:
             lines.append(_goal(f"{rate}: 0 missed periods", where, f"{missed} missed ({row['missed_pct']:.2f} %)",
                                missed == 0))
         else:
-            lines.append(_goal(f"{rate}: missed ≤ {MISSED_LIMIT:g} %", where, f"{row['missed_pct']:.2f} %",
+            one = (row.get("floor") or {}).get("one_process") or {}
+            floor_text = (f"; one-process rclpy ping-pong with no work, same minute: {one['over_period_pct']:.2f} % of "
+                          f"its round trips longer than a period (p99 {one['p99'] / 1e3:.2f} ms)") if one else ""
+            lines.append(_goal(f"{rate}: missed ≤ {MISSED_LIMIT:g} %", where, f"{row['missed_pct']:.2f} %{floor_text}",
                                row["missed_pct"] <= MISSED_LIMIT))
         p99 = row["latency_us"]["p99"] / 1e3
         p99_all = (row.get("answer_latency_us") or {"p99": math.nan})["p99"] / 1e3
