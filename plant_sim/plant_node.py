@@ -57,6 +57,8 @@ LINGER_MIN_S = 1.0  # after the last sample, before the acknowledgements are che
 #: GIL switch interval of a realtime plant process (s): a loop thread waking for its tick waits at
 #: most this long for a thread running Python (the default, 5 ms, is five 1 kHz periods).
 SWITCH_INTERVAL = 1e-4
+#: realtime loop: at most this many commands taken from the subscription right before one step
+COMMANDS_PER_TICK = 100
 GRAPH_WAIT_S = 2.0  # before sample 0: how long state subscribers on the graph are waited for to match
 
 
@@ -334,7 +336,7 @@ class PlantSimNode(Node):
         handle = self.command_sub.handle
         offset = time.time() - time.monotonic()  # wall -> monotonic for the latency records
         with handle:
-            while True:
+            while taken < COMMANDS_PER_TICK:  # a flood waits for the next tick (and the executor)
                 message = handle.take_message(self.command_sub.msg_type, True)
                 if message is None:
                     return taken
@@ -343,6 +345,7 @@ class PlantSimNode(Node):
                 received_wall = received * 1e-9 if received > 0 else time.time()
                 self._submit(data, received_wall, received_wall - offset)
                 taken += 1
+        return taken
 
     def _submit(self, data: bytes, received_wall: float, received_mono: float) -> None:
         """Decode one command and hand it to the simulator (the caller holds :attr:`lock`)."""

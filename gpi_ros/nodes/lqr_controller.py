@@ -79,7 +79,6 @@ class LqrControllerNode(Node):
         u = self.controller.act(msg.t, x).tolist()
         self.command_pub.publish(cdr.encode_command(msg.stamp, msg.seq, u, self.name))
 
-
     def destroy_node(self) -> None:
         if self.backlog.batches:
             self.get_logger().warning(f"{self.name}: {self.backlog.describe()}")
