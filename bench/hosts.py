@@ -86,11 +86,13 @@ def _part_loop(work: Path, args) -> None:
     labels = {"one_host": "one host (loopback, loopback profile)",
               "one_namespace": "one host (namespace, network profile)", "hosts": "two hosts (veth + bridge)"}
     labels["static_peers"] = "two hosts, ROS_STATIC_PEERS (no multicast route)"
+    labels["discovery_server"] = "two hosts, discovery server on the logger (no multicast route)"
+    unicast = ("static_peers", "discovery_server")
     for rate in rates:
-        rows = ("one_host", "one_namespace", "hosts") + (("static_peers",) if rate == args.rate else ())
+        rows = ("one_host", "one_namespace", "hosts") + (unicast if rate == args.rate else ())
         for placement in rows:
-            discovery = "static_peers" if placement == "static_peers" else "subnet"
-            f = netfaults.measure_loop(work / f"{placement}_{rate:g}", "hosts" if discovery == "static_peers"
+            discovery = placement if placement in unicast else "subnet"
+            f = netfaults.measure_loop(work / f"{placement}_{rate:g}", "hosts" if placement in unicast
                                        else placement, rate, duration, discovery=discovery)
             print(f"| {rate:g} Hz | {labels[placement]} | {f.samples} | {f.missed} ({100 * f.missed_share:.1f} %) | "
                   f"{f.latency_ms[0]:.2f} / {f.latency_ms[1]:.2f} ms | {f.answer_ms[0]:.2f} / {f.answer_ms[1]:.1f} ms |",

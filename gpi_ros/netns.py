@@ -55,8 +55,11 @@ NAME_PREFIX = "gpins"
 DEFAULT_ROLES = ("structure", "workstation", "logger")
 #: Subnet of the emulated network (host i gets address i + 1).
 DEFAULT_SUBNET = "10.41.0.0/24"
-#: DDS discovery modes: multicast on the subnet, or unicast to the other hosts' addresses.
-DISCOVERY_MODES = ("subnet", "static_peers")
+#: DDS discovery modes: multicast on the subnet, unicast to the other hosts' addresses, or a
+#: Fast DDS discovery server on the last host (the logger).
+DISCOVERY_MODES = ("subnet", "static_peers", "discovery_server")
+#: UDP port of the testbed's discovery server (Fast DDS's default).
+DISCOVERY_SERVER_PORT = 11811
 _NFT_TABLE = "gpi_ros_faults"
 
 
@@ -108,7 +111,9 @@ class Testbed:
     discovery
         ``"subnet"``: ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` and a multicast route on
         ``eth0``; ``"static_peers"``: no multicast route (a network without multicast) and
-        ``ROS_STATIC_PEERS`` = the other hosts' addresses (unicast discovery).
+        ``ROS_STATIC_PEERS`` = the other hosts' addresses (unicast discovery);
+        ``"discovery_server"``: no multicast route, a Fast DDS discovery server on the last host
+        (:func:`discovery_server_command`) and ``ROS_DISCOVERY_SERVER`` = its address on every host.
     subnet
         IPv4 subnet of the emulated network (private; it exists only inside the namespaces).
     profile
@@ -150,6 +155,8 @@ class Testbed:
             signal.signal(signal.SIGTERM, self._on_sigterm)
         try:
             self._build()
+            if discovery == "discovery_server":
+                self._start_discovery_server()
         except BaseException:
             self.close()
             raise
@@ -178,6 +185,24 @@ class Testbed:
             if routes.strip():
                 raise NetnsError(f"{host.namespace} has a default route ({routes.strip()}): refusing to run")
 
+    def _start_discovery_server(self, timeout: float = 20.0) -> None:
+        """Run the discovery server on the last host; wait until it says it started."""
+        host = self.discovery_server_host
+        proc = self.start(host.role, "discovery_server", discovery_server_command(host.address, DISCOVERY_SERVER_PORT))
+        if proc.log_path is None:  # no log to read: give it a second
+            time.sleep(1.0)
+            return
+        deadline = time.monotonic() + timeout
+        while "Server started" not in proc.log():
+            if proc.popen.poll() is not None or time.monotonic() > deadline:
+                raise NetnsError(f"the discovery server on {host.role} did not start:\n{proc.log()[-2000:]}")
+            time.sleep(0.05)
+
+    @property
+    def discovery_server_host(self) -> Host:
+        """The host that runs the discovery server (the last role)."""
+        return list(self.hosts.values())[-1]
+
     def _add_namespace(self, name: str) -> None:
         _run(["ip", "netns", "add", name])
         self._created.append(name)
@@ -191,6 +216,8 @@ class Testbed:
                "FASTDDS_DEFAULT_PROFILES_FILE": str(self.profile)}
         if self.discovery == "static_peers":
             env["ROS_STATIC_PEERS"] = ";".join(h.address for h in self.hosts.values() if h is not host)
+        elif self.discovery == "discovery_server":
+            env["ROS_DISCOVERY_SERVER"] = f"{self.discovery_server_host.address}:{DISCOVERY_SERVER_PORT}"
         return env
 
     def group(self, role: str) -> ProcessGroup:
@@ -374,3 +401,17 @@ def _run(command: Sequence[str], check: bool = True, stdin: str | None = None) -
     if check and done.returncode != 0:
         raise NetnsError(f"{' '.join(command)} failed ({done.returncode}): {(done.stderr or done.stdout).strip()}")
     return done.stdout
+
+
+def discovery_server_command(address: str, port: int = DISCOVERY_SERVER_PORT) -> list[str]:
+    """The command that runs Fast DDS's discovery server (server id 0) on ``address:port`` from
+    this venv's wheels: their ``fastdds discovery`` tool with this interpreter (the wheels'
+    ``fastdds`` script calls the system's ``python3``) and the wheels' libraries on
+    ``LD_LIBRARY_PATH`` (their ``fast-discovery-server`` binary does not find them by itself)."""
+    prefix = Path(sys.prefix)
+    libs = [prefix / "lib", *sorted(prefix.glob("lib/python3*/site-packages/ros_fastdds.libs"))]
+    tool = prefix / "tools" / "fastdds" / "fastdds.py"
+    if not tool.exists():
+        raise NetnsError(f"the Fast DDS discovery tool is not in this venv ({tool}): is ros-fastdds installed?")
+    return ["env", f"LD_LIBRARY_PATH={':'.join(map(str, libs))}", f"PATH={prefix / 'bin'}:{os.environ.get('PATH', '')}",
+            sys.executable, str(tool), "discovery", "-i", "0", "-l", address, "-p", str(int(port))]

@@ -103,3 +103,15 @@ def test_node_on_an_emulated_host_uses_no_shared_memory(tmp_path):
         assert plant.running(), plant.log()[-2000:]
         assert "fastdds_network.xml" in plant.log()  # it says which profile it uses
         assert not own_shm_ports(plant.pid)
+
+
+def test_pair_across_hosts_through_a_discovery_server(tmp_path):
+    # no multicast route on any host: the plant and the controller find each other only through
+    # the Fast DDS discovery server the testbed runs on its last host (docs/deployment.md)
+    figures = netfaults.measure_loop(tmp_path, "hosts", rate_hz=200.0, duration=3.0, domain_id=DOMAIN,
+                                     discovery="discovery_server")
+    print(figures)
+    assert figures.samples >= 0.8 * 3.0 * 200.0
+    assert figures.missed_share < 0.5  # the closed loop ran (a loaded machine misses some periods)
+    logs = [p for p in tmp_path.rglob("discovery_server.log")]
+    assert logs and "Server started" in logs[0].read_text(), list(tmp_path.rglob("*.log"))
