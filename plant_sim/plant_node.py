@@ -372,6 +372,9 @@ class PlantSimNode(Node):
             if len(request.names) != len(request.values):
                 raise ConfigError("values", f"expected one value per name ({len(request.names)}), "
                                             f"got {len(request.values)}")
+            twice = sorted({name for name in request.names if list(request.names).count(name) > 1})
+            if twice:  # a dict would keep the last value silently
+                raise ConfigError("names", f"{', '.join(twice)}: given more than once in one request")
             updates = dict(zip(request.names, request.values))
             effective = self.sim.schedule_damage(updates, request.reset_state, list(request.x0), request.at_time)
         except ConfigError as exc:

@@ -72,6 +72,7 @@ def test_gpi_controller_restarted_mid_run_resumes_from_saved_weights(tmp_path):
         os.kill(first.pid, signal.SIGKILL)
         first.popen.wait(timeout=5.0)
         saved = json.loads(weights.read_text())  # the last update saved before the crash
+        probe.spin_for(1.0)  # what the killed controller sent before it died, still queued in the probe
         status.clear()
         group.start_node("gpi_2", "gpi_controller", gpi_args + ["-p", "resume:=true"])
         probe.spin_until(lambda: len(status) > 0, 60.0, what="status of the restarted controller")

@@ -123,6 +123,7 @@ def test_switch_changes_applied_command_within_one_period(stack):
     (["m1"], [0.0], [], "m1"),
     (["k3"], [math.nan], [], "k3"),
     (["k3", "k2"], [1.0], [], "values"),
+    (["k1", "k1"], [-1.0, 0.0], [], "k1: given more than once"),  # found by the fuzz test: not the last one silently
     (["k3"], [1.0], [0.1, 0.0], "x0"),
     ([], [], [], "names"),
 ])
