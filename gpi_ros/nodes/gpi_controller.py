@@ -7,7 +7,8 @@ neither ``A`` nor ``B``; it adds its probing signal to the command) or ``adaptiv
 ``learner.model`` AB knows nothing, A knows ``B`` = ``model.b``).
 
 Subscribes ``state`` (PlantState); publishes ``command`` (ForceCommand, one per state
-sample, ``source`` = parameter ``name``) and ``gpi_status`` (GpiStatus, at every
+sample — after a stall, one for the newest of the samples that queued up, all of which the
+learner still gets — ``source`` = parameter ``name``) and ``gpi_status`` (GpiStatus, at every
 learner event and every ``status_period`` s of simulation time).
 
 Learning while not selected: in ``robust`` mode the learner's regression rows carry
