@@ -32,15 +32,6 @@ BURST = 250
 BURSTS = 8
 
 
-@pytest.fixture()
-def ros():
-    rclpy.init(args=[])
-    try:
-        yield
-    finally:
-        rclpy.shutdown()
-
-
 def _states(steps: int):
     scenario = load_scenario(ROOT / "config" / "paper.yaml")
     traj = simulate(scenario, LinearFeedback(np.array(K0)))  # on-policy data of K0 at 1 kHz

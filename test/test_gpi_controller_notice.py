@@ -19,15 +19,6 @@ DAMPED_A = [[0, 1, 0, 0], [-4, -3, 1, 0], [0, 0, 0, 1], [1, 0, -5, -3.5]]  # dec
 K0 = [[0.1, 0.1, 0.2, 0.5]]
 
 
-@pytest.fixture()
-def ros():
-    rclpy.init(args=[])
-    try:
-        yield
-    finally:
-        rclpy.shutdown()
-
-
 class _Log:
     def __init__(self) -> None:
         self.warnings: list[str] = []

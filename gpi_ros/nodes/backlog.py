@@ -17,6 +17,8 @@ the controller runs exactly as before.
 
 from __future__ import annotations
 
+import math
+import time
 from typing import Any
 
 
@@ -32,9 +34,11 @@ class StateBacklog:
         a flood cannot hold the executor for long.
     """
 
-    def __init__(self, subscription: Any, limit: int = 1000) -> None:
+    def __init__(self, subscription: Any, limit: int = 1000, log_period: float = 5.0) -> None:
         self.subscription = subscription
         self.limit = int(limit)
+        self.log_period = float(log_period)
+        self._logged = -math.inf
         #: callbacks that found samples queued behind theirs
         self.batches = 0
         #: samples taken but not answered (a newer one was already there)
@@ -57,6 +61,21 @@ class StateBacklog:
             self.unanswered += len(samples) - 1
             self.deepest = max(self.deepest, len(samples))
         return samples
+
+    def warn(self, logger: Any, name: str, samples: list[bytes]) -> None:
+        """After a callback that took ``samples``: a warning at most every ``log_period`` s while the
+        controller is behind (rclpy's ``throttle_duration_sec`` inspects the caller on every call,
+        13 % of a 1 kHz controller's time in a profile: too slow for a per-sample path)."""
+        if len(samples) > 1:
+            now = time.monotonic()
+            if now - self._logged > self.log_period:
+                self._logged = now
+                logger.warning(f"{name}: {self.describe()}")
+
+    def report(self, logger: Any, name: str) -> None:
+        """At shutdown: the whole run's count, if the controller was ever behind."""
+        if self.batches:
+            logger.warning(f"{name}: {self.describe()}")
 
     def describe(self) -> str:
         """One line for the log: how often the controller was behind and what it skipped."""

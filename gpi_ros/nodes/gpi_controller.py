@@ -23,7 +23,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import time
 
 import numpy as np
 from rclpy.node import Node
@@ -100,10 +99,6 @@ PROBING_PARAMS = {name: (getattr(_PROBE, name), f"probing: {name}") for name in 
 LEARNER_TYPES = ("gpi", "offpolicy", "adaptive_lqr")
 
 
-#: seconds between two log lines about samples that queued up behind the controller
-BACKLOG_LOG_PERIOD = 5.0
-
-
 class GpiControllerNode(Node):
     """Feeds every state sample to the learner and answers it with the learner's policy."""
 
@@ -169,12 +164,10 @@ class GpiControllerNode(Node):
         self._last_seq = -1
         self._next_status = 0.0
         self._paused = False
-        self._backlog_logged = -math.inf
         self.received = 0  # samples the learner got, and the seq ranges between them it never got
         self.first_seq = -1
         self.not_received: list[tuple[int, int]] = []
-        self._last_msg: cdr.StateView | None = None
-        self._last_t = -math.inf
+        self._last_msg: cdr.StateView | None = None  # the newest sample learned from
         self.bad_messages = 0
         self.get_logger().info(f"gpi_controller {self.name!r}: {self.learner_type} learner, "
                                f"T={self.learner.config.T:g} n={self.learner.config.n}, probing "
@@ -216,20 +209,22 @@ class GpiControllerNode(Node):
             events = self._learn(msgs)
             self._answer(newest)
         self._announce(events)
-        if len(samples) > 1:
-            now = time.monotonic()  # rclpy's throttled logging inspects the caller on every call: too slow here
-            if now - self._backlog_logged > BACKLOG_LOG_PERIOD:
-                self._backlog_logged = now
-                self.get_logger().warning(f"{self.name}: {self.backlog.describe()}")
+        self.backlog.warn(self.get_logger(), self.name, samples)
 
     def _policy_fixed_at(self, msg: cdr.StateView) -> bool:
         """Whether learning from ``msg`` cannot change the command for it (see :meth:`_on_state`)."""
-        if self.honor_reset and msg.flags & FLAG_STATE_RESET:
+        if self._resets(msg) or self._pauses(msg):
             return False
-        if self._paper_mode and msg.seq > 0 and msg.controller != self.name:
-            return False  # paper mode pauses on another controller's force (an interrupt)
         fixed = getattr(self.learner, "policy_fixed_at", None)
         return bool(fixed is not None and fixed(msg.t))
+
+    def _resets(self, msg: cdr.StateView) -> bool:
+        """The plant reset its state at ``msg`` (a jump is not dynamics: the window is dropped)."""
+        return bool(self.honor_reset and msg.flags & FLAG_STATE_RESET)
+
+    def _pauses(self, msg: cdr.StateView) -> bool:
+        """Paper mode and another controller's force at ``msg`` (its rows are only valid on-policy)."""
+        return self._paper_mode and msg.seq > 0 and msg.controller != self.name
 
     def _accept(self, data: bytes) -> cdr.StateView | None:
         """Decode and check one sample; None (counted in ``bad_messages``) if it cannot be used."""
@@ -278,16 +273,16 @@ class GpiControllerNode(Node):
             else:
                 events = self.learner.observe_batch(np.array([m.t for m in run]), np.array([m.x for m in run]),
                                                      np.array([m.u_applied for m in run]))
-            at = {m.t: m for m in run}
-            out.extend((at.get(event.t, run[-1]), event) for event in events)
+            if events:
+                at = {m.t: m for m in run}
+                out.extend((at.get(event.t, run[-1]), event) for event in events)
             run.clear()
 
-        paper = self._paper_mode
         for msg in msgs:
-            if self.honor_reset and msg.flags & FLAG_STATE_RESET:
+            if self._resets(msg):
                 feed()
                 out.extend((msg, event) for event in self.learner.notify_state_reset(msg.t))
-            if paper and msg.seq > 0 and msg.controller != self.name:
+            if self._pauses(msg):
                 feed()
                 if not self._paused:
                     self._paused = True
@@ -297,7 +292,7 @@ class GpiControllerNode(Node):
             self._paused = False
             run.append(msg)
         feed()
-        self._last_msg, self._last_t = msgs[-1], msgs[-1].t
+        self._last_msg = msgs[-1]
         return out
 
     def _announce(self, events: list[tuple[cdr.StateView, LearnerEvent]]) -> None:
@@ -309,9 +304,8 @@ class GpiControllerNode(Node):
             if event.kind == "update" and self.weights_file and self.learner_type == "gpi":
                 save_weights(self.weights_file, event)  # saved before it is announced
             self._publish_status(msg, event.kind, event)
-        t = self._last_t
-        if t >= self._next_status:
-            self._next_status = t + self.status_period
+        if self._last_msg is not None and self._last_msg.t >= self._next_status:
+            self._next_status = self._last_msg.t + self.status_period
             self._publish_status(self._last_msg, GpiStatus.EVENT_STATUS, None)
 
     @property
@@ -329,8 +323,7 @@ class GpiControllerNode(Node):
 
     def destroy_node(self) -> None:
         self.get_logger().info(self.reception())
-        if self.backlog.batches:
-            self.get_logger().warning(f"{self.name}: {self.backlog.describe()}")
+        self.backlog.report(self.get_logger(), self.name)
         super().destroy_node()
 
     def _publish_status(self, state: cdr.StateView, kind: str, event: LearnerEvent | None) -> None:

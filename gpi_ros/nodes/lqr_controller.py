@@ -11,9 +11,6 @@ parameter ``name``).
 
 from __future__ import annotations
 
-import math
-import time
-
 import numpy as np
 from rclpy.node import Node
 
@@ -53,16 +50,11 @@ class LqrControllerNode(Node):
         state_sub = self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos), raw=True)
         self.backlog = StateBacklog(state_sub)  # behind the plant: answer the newest sample only
         self.bad_messages = 0
-        self._backlog_logged = -math.inf
         self.get_logger().info(f"lqr_controller {self.name!r}: K = {np.array2string(gain, precision=4)}")
 
     def _on_state(self, data: bytes) -> None:
         samples = self.backlog.take(data)
-        if len(samples) > 1:
-            now = time.monotonic()  # rclpy's throttled logging inspects the caller on every call: too slow here
-            if now - self._backlog_logged > 5.0:
-                self._backlog_logged = now
-                self.get_logger().warning(f"{self.name}: {self.backlog.describe()}")
+        self.backlog.warn(self.get_logger(), self.name, samples)
         msg = None
         while samples and msg is None:  # the newest sample that reads (a fixed law needs nothing else)
             msg = cdr.read_state(samples.pop(), self.get_logger())
@@ -80,8 +72,7 @@ class LqrControllerNode(Node):
         self.command_pub.publish(cdr.encode_command(msg.stamp, msg.seq, u, self.name))
 
     def destroy_node(self) -> None:
-        if self.backlog.batches:
-            self.get_logger().warning(f"{self.name}: {self.backlog.describe()}")
+        self.backlog.report(self.get_logger(), self.name)
         super().destroy_node()
 
 
