@@ -214,8 +214,8 @@ def _plant_parameters(config: dict, prefix: str) -> dict[str, Any]:
 
 
 def _probing_parameters(opts: dict) -> dict[str, Any]:
-    defaults = ProbingConfig()
-    return {f"learner.probing.{key}": float(value) if isinstance(getattr(defaults, key), float) else value
+    floats = {"duration"} | {key for key, value in vars(ProbingConfig()).items() if isinstance(value, float)}
+    return {f"learner.probing.{key}": (-1.0 if value is None else float(value)) if key in floats else value
             for key, value in (opts.get("probing") or {}).items()}
 
 

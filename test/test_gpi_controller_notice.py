@@ -77,3 +77,28 @@ def test_node_defaults_are_the_scenario_defaults(ros, kind):
         assert node.learner.config == entry.config
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize("kind", ["gpi", "offpolicy"])
+def test_node_probing_cap_is_the_scenario_rule_for_a_large_plant(ros, kind):
+    # the 6-mass chain (n = 12, L = 78): unset, the probing cap is LEARN_WINDOWS (4) windows, not 30 s;
+    # learner.probing.duration < 0 is the parameter's "unset", a value >= 0 is taken as given
+    n = 12
+    b = [0.0] * (n - 1) + [1.0]
+    gain = [0.0] * (n - 1) + [1.0]
+    B, Q, R = np.array(b).reshape(n, 1), np.eye(n), np.eye(1)
+    entry = (make_gpi_learner({"initial_gain": [gain]}, B, Q, R) if kind == "gpi"
+             else make_offpolicy_learner({"initial_gain": [gain]}, n, 1, Q, R))
+    node = _node({"learner.type": kind, "model.n": n, "model.b": b, "initial_gain": gain})
+    try:
+        assert node.learner.config == entry.config
+        T = node.learner.config.T
+        assert T > 7.5 and node.learner.config.probing.duration == pytest.approx(4 * T)
+    finally:
+        node.destroy_node()
+    node = _node({"learner.type": kind, "model.n": n, "model.b": b, "initial_gain": gain,
+                  "learner.probing.duration": 12.5})
+    try:
+        assert node.learner.config.probing.duration == 12.5
+    finally:
+        node.destroy_node()

@@ -3,7 +3,9 @@ plant x learner runs asserted against it.
 
 The fast subset keeps each file's plant, cost, x0, damages and learner entries but shortens the
 phases (``FAST_PHASE`` s each, a drift over ``FAST_RAMP`` s), so that every plant x learner pair
-runs in about a second; bench/suite.py runs the full-length suite (docs/suite.md).
+runs in about a second; the model-free learners run the chains of 3 to 6 masses at the files'
+own phase lengths (``FULL_LENGTH``: their first fits need 10-50 s of probed rows, docs/suite.md).
+bench/suite.py runs the full-length suite (docs/suite.md).
 """
 
 from __future__ import annotations
@@ -125,10 +127,17 @@ def test_summary_reports_each_phases_care_gain(name):
         assert summary["controllers"]["lqr"]["optimal_cost_from_phase_start"][0] == pytest.approx(x0 @ P @ x0)
 
 
-def _run_fast(name: str, controller: str) -> tuple[dict, dict]:
-    scenario = parse_scenario(fast(load(name), controller))
+#: plants whose phases the model-free learners need at full length (30 s; 60 s for the 5- and 6-mass chains)
+FULL_LENGTH = {"chain3_stiffness_loss", "chain4_drift", "chain5_spring_break", "chain6_two_damages"}
+
+
+def _run_fast(name: str, controller: str, full_length: bool = False) -> tuple[dict, object]:
+    """(summary, trajectory) of one suite entry, on the fast subset's phases (or the file's own)."""
+    data = load(name)
+    scenario = parse_scenario(dict(data, controllers={controller: data["controllers"][controller]}) if full_length
+                              else fast(data, controller))
     traj = simulate(scenario, build_controller(scenario.controller(controller), scenario), name=controller)
-    return summarize(scenario, {controller: traj}), scenario
+    return summarize(scenario, {controller: traj}), traj
 
 
 #: pairs the learner cannot do from a linear model of the Duffing chain: its quadratic value /
@@ -162,10 +171,9 @@ def test_adaptive_lqr_defaults_learn_each_phase(name, controller):
     check_learns_each_phase(summary, controller)
 
 
-#: (plant, learner) pairs whose suite entry (the defaults) does not learn the fast subset's 12 s
-#: phases (issue 12 goal 2 is open for them: docs/suite.md); strict, so a fix must update this set
-DEFAULTS_DO_NOT_LEARN_YET = {(plant, learner) for learner in ("gpi", "offpolicy") for plant in (
-    "chain3_stiffness_loss", "chain4_drift", "chain5_spring_break", "chain6_two_damages", "duffing")}
+#: (plant, learner) pairs whose suite entry (the defaults) does not learn every phase (issue 12 goal 2
+#: is open for them: docs/suite.md); strict, so a fix must update this set
+DEFAULTS_DO_NOT_LEARN_YET = {("duffing", "gpi"), ("duffing", "offpolicy")}
 
 
 @pytest.mark.parametrize("name", PLANTS)
@@ -174,8 +182,29 @@ def test_model_free_learner_defaults_learn_each_phase(name, controller, request)
     if (name, controller) in DEFAULTS_DO_NOT_LEARN_YET:
         request.applymarker(pytest.mark.xfail(reason="issue 12 goal 2: the defaults do not learn this plant's "
                                                      "12 s phases yet", strict=True))
-    summary, _ = _run_fast(name, controller)
+    full = name in FULL_LENGTH
+    summary, traj = _run_fast(name, controller, full_length=full)
     check_learns_each_phase(summary, controller)
+    if load(name)["plant"]["type"] != "duffing_chain":
+        check_every_applied_gain_stabilizes(load(name) if full else fast(load(name), controller), traj)
+
+
+def check_every_applied_gain_stabilizes(data: dict, traj) -> None:
+    """Every gain a learner applied (its updates) stabilizes the true plant of that moment (the model
+    built here from the physics): a learner must never apply a gain its data call destabilizing."""
+    models, changes, t_change = [], {}, [0.0]
+    models.append(independent_model(data["plant"], changes))
+    for event in data.get("events") or []:
+        changes.update(event.get("set") or {})
+        models.append(independent_model(data["plant"], changes))
+        t_change.append(event["t"] + (event.get("ramp") or 0.0))
+    drifting = [(e["t"], e["t"] + e["ramp"]) for e in data.get("events") or [] if e.get("ramp")]
+    for event in traj.events:
+        if event.kind != "update" or any(a <= event.t < b for a, b in drifting):
+            continue
+        A, B = models[int(np.searchsorted(t_change, event.t, side="right")) - 1]
+        poles = np.linalg.eigvals(A - B @ event.gain)
+        assert poles.real.max() < 0, f"update at {event.t:.2f} s applied a destabilizing gain (poles {poles})"
 
 
 def test_gpi_with_the_polynomial_basis_learns_the_duffing_chains_local_gain():

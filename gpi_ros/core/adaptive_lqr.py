@@ -116,7 +116,7 @@ class AdaptiveLqrConfig:
                        delta2=positive(self.delta2, "delta2"),
                        detect_consecutive=integer(self.detect_consecutive, "detect_consecutive", minimum=1),
                        noise_floor=positive(self.noise_floor, "noise_floor", allow_zero=True),
-                       probing=probing.validated(),
+                       probing=probing.resolved(T, 1),
                        max_gap=T / n if self.max_gap is None else positive(self.max_gap, "max_gap"))
 
 

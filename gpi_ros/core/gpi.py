@@ -227,7 +227,7 @@ class GpiConfig:
             raise ConfigError("delta2", f"expected delta2 >= delta1 = {delta1:g}, got {delta2:g}")
         max_gap = T / n if self.max_gap is None else positive(self.max_gap, "max_gap")
         probing = (self.probing if isinstance(self.probing, ProbingConfig)
-                   else ProbingConfig(**dict(self.probing))).validated()
+                   else ProbingConfig(**dict(self.probing))).resolved(T, 1 if paper else LEARN_WINDOWS)
         if paper:  # the literal algorithm's rows are on-policy only
             probing = replace(probing, kind="none")
         if not isinstance(self.eager, (bool, np.bool_)):
@@ -568,6 +568,11 @@ class GpiLearner(WindowedLearner):
         rows = self._fit_rows if self._value_of is not None else self._learn_rows
         accepted, problem, sweeps, excitation = self._sweep_fit(  # (reuse the halt test's rows if they are all)
             self.weights, first_rows if min(rows, self._stats.count) <= self._closed else None, rows)
+        if accepted is None and excitation and self.learning and rows < min(self._learn_rows, self._stats.count):
+            # not confirmed yet (one update, no second agreeing one) and the last `memory` windows do not
+            # excite the basis: fit every row since the (re)start, as the first fit did (rows stay exact
+            # for any policy; the 6-mass chain's first fit needed 47 s of rows, one window is 11.7 s)
+            accepted, problem, sweeps, excitation = self._sweep_fit(self.weights, None, self._learn_rows)
         if accepted is not None and problem.endswith(_NOT_EXCITED) and self._value_of is None:
             # no estimate yet and the sweeps ran out of excitation: no half-improved first policy
             accepted, excitation = None, True

@@ -39,6 +39,8 @@ from .probing import ProbingConfig
 from .validation import as_matrix, check_pd, check_psd, integer, positive
 from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
 
+_NOT_PD = "value not positive definite"
+
 
 @dataclass(frozen=True)
 class OffPolicyConfig:
@@ -77,7 +79,7 @@ class OffPolicyConfig:
     n: int | None = None
     iterations: int = 30
     tol: float = 1e-10
-    cond_max: float = 1e10
+    cond_max: float = 1e8
     delta2: float = 0.05
     detect_consecutive: int = 2
     noise_floor: float = 0.0
@@ -106,7 +108,8 @@ class OffPolicyConfig:
                        detect_consecutive=integer(self.detect_consecutive, "detect_consecutive", minimum=1),
                        noise_floor=positive(self.noise_floor, "noise_floor", allow_zero=True),
                        noise_sigmas=positive(self.noise_sigmas, "noise_sigmas", allow_zero=True),
-                       memory=integer(self.memory, "memory", minimum=1), probing=probing.validated(),
+                       memory=integer(self.memory, "memory", minimum=1),
+                       probing=probing.resolved(T, LEARN_WINDOWS),
                        excitation_min=positive(self.excitation_min, "excitation_min", allow_zero=True),
                        filter_tau=positive(self.filter_tau, "filter_tau", allow_zero=True),
                        eager=bool(self.eager), converge_tol=positive(self.converge_tol, "converge_tol", allow_zero=True),
@@ -286,6 +289,54 @@ class OffPolicyLearner(WindowedLearner):
         if early and not self._excited(idx):
             self._not_excited(t, self.R)
             return []
+        accepted, problem, iterations, excitation = self._iterate(idx)
+        if (not early and accepted is None and excitation and self.learning
+                and recent < min(self._learn_rows, self._rows.count)):
+            # not confirmed yet (one fit, no second agreeing one) and the last `memory` windows fail the
+            # rank condition: every row since the (re)start, as the first fit used (valid for any input)
+            idx = self._rows.indices(self._learn_rows)
+            accepted, problem, iterations, excitation = self._iterate(idx)
+        if excitation:
+            self._not_excited(t, self.R)
+        if early and (accepted is None or problem):  # only a finished iteration: no half-improved gain
+            return []
+        if accepted is not None and problem.startswith(_NOT_PD):
+            # the iteration that failed evaluated the gain this fit would apply: its value is not positive
+            # definite, i.e. the data say it does not stabilize; keep the current gain
+            accepted, problem = None, f"the improved gain is not applied: its {problem}"
+        if self._fit is None and accepted is not None and problem:
+            # no estimate since the (re)start and the iterations stopped short: no half-improved first gain
+            # (a Kleinman step from a weakly damping K0 is far from K*: 748 % on chain5 after the break)
+            if problem.startswith("rank condition") and not excitation:
+                excitation = True
+                self._not_excited(t, self.R)
+            accepted, problem = None, f"iterations stopped after {iterations}: {problem}"
+        if accepted is None:
+            note = "" if self.learning else " (learning done: the gain stays; detection goes on)"
+            event = self._event(t, REJECTED, f"window refused: {problem}{note}", float("nan"), float("nan"),
+                                float("nan"))
+            stalled = self._refused(t, problem, excitation, self.iteration, self.weights, self._K)
+            return [event] + ([] if stalled is None else [stalled])
+        K_eval, z, K_next, cond = accepted
+        self._fit = (K_eval.copy(), z.copy())
+        self.weights = z[: self.L].copy()
+        self._K = K_next.copy()
+        self.iteration += 1
+        self._detector.reset()
+        self._accepted(t, self._K)
+        note = f"; stopped: {problem}" if problem else ""
+        prefix = f"early fit on {min(self._rows.count, recent)} rows: " if early else ""
+        return [self._event(t, UPDATE, f"{prefix}{iterations} policy iteration(s), cond = {cond:.3g}{note}",
+                            float("nan"), float("nan"), cond, sweeps=iterations)]
+
+    def _iterate(self, idx: slice | np.ndarray) -> tuple[tuple | None, str, int, bool]:
+        """Kleinman's iteration from the current gain on the rows ``idx``.
+
+        Returns ``(accepted, problem, iterations, excitation)``: the last accepted
+        ``(K evaluated, z, K next, cond)`` (None if the first solve failed), why the iterations
+        stopped early ('' if they converged or ran out), how many were accepted, and whether the
+        first solve failed the rank condition.
+        """
         K = self._K
         accepted = None
         problem = ""
@@ -304,7 +355,7 @@ class OffPolicyLearner(WindowedLearner):
                 break
             P = self.basis.to_matrix(z[: self.L])
             if not np.all(np.isfinite(z)) or np.min(np.linalg.eigvalsh(P)) <= 0.0:
-                problem = "value not positive definite (evaluated gain not stabilizing)"
+                problem = f"{_NOT_PD} (evaluated gain not stabilizing)"
                 break
             K_next = z[self.L :].reshape(self.m, self.n_states)
             iterations += 1
@@ -312,27 +363,7 @@ class OffPolicyLearner(WindowedLearner):
             if np.linalg.norm(K_next - K) <= self.config.tol * np.linalg.norm(K_next):
                 break
             K = K_next
-        if excitation:
-            self._not_excited(t, self.R)
-        if early and (accepted is None or problem):  # only a finished iteration: no half-improved gain
-            return []
-        if accepted is None:
-            note = "" if self.learning else " (learning done: the gain stays; detection goes on)"
-            event = self._event(t, REJECTED, f"window refused: {problem}{note}", float("nan"), float("nan"),
-                                float("nan"))
-            stalled = self._refused(t, problem, excitation, self.iteration, self.weights, self._K)
-            return [event] + ([] if stalled is None else [stalled])
-        K_eval, z, K_next, cond = accepted
-        self._fit = (K_eval.copy(), z.copy())
-        self.weights = z[: self.L].copy()
-        self._K = K_next.copy()
-        self.iteration += 1
-        self._detector.reset()
-        self._accepted(t, self._K)
-        note = f"; stopped: {problem}" if problem else ""
-        prefix = f"early fit on {min(self._rows.count, recent)} rows: " if early else ""
-        return [self._event(t, UPDATE, f"{prefix}{iterations} policy iteration(s), cond = {cond:.3g}{note}",
-                            float("nan"), float("nan"), cond, sweeps=iterations)]
+        return accepted, problem, iterations, excitation
 
     def _on_interrupt(self, t: float, reason: str, reset_weights: bool) -> LearnerEvent:
         self._detector.reset()

@@ -16,7 +16,11 @@ Two ways of switching the signal (``when``):
     because ``cond`` exceeds ``cond_max``, or the off-policy rank condition fails)
     and off once it has converged (two accepted updates in a row whose gains agree
     to ``converge_tol``); ``duration`` caps the probing time per learning episode
-    (from the first switch-on after a (re)start; 0 = no cap).
+    (from the first switch-on after a (re)start; 0 = no cap). Unset (None), the cap is
+    ``max(30 s, LEARN_WINDOWS · T)`` (:func:`default_cap`): the span of rows a learner
+    without an estimate fits on, so that every row of its first fit can be probed (a
+    6-mass chain, L = 78, T = 11.7 s, needs about 47 s of probed rows; a fixed 30 s cap
+    stopped it short).
 
 A window refused for lack of excitation while the signal is on doubles its amplitude, up to
 ``BOOST_MAX`` (8) times the configured one: the learner raises the excitation only as far as
@@ -46,6 +50,17 @@ WHEN = ("auto", "restart")
 #: Largest factor by which ``auto`` probing raises its amplitude (three doublings).
 BOOST_MAX = 8.0
 SCALES = ("relative", "absolute")
+#: Probing seconds per episode that ``default_cap`` never goes below (and ``when: restart``'s default).
+DURATION_MIN = 30.0
+
+
+def default_cap(T: float, learn_windows: int) -> float:
+    """Default probing cap (s) of an ``auto`` episode: ``max(DURATION_MIN, learn_windows · T)``.
+
+    A learner without an estimate fits on up to ``learn_windows`` windows of rows since its
+    (re)start (:data:`gpi_ros.core.windowing.LEARN_WINDOWS`); the cap lets probing cover them.
+    """
+    return max(DURATION_MIN, float(learn_windows) * float(T))
 
 
 @dataclass(frozen=True)
@@ -64,7 +79,8 @@ class ProbingConfig:
         (module docstring).
     duration
         ``when: restart``: seconds of probing after every (re)start of learning (0 = always
-        on). ``when: auto``: the cap on probing seconds per learning episode (0 = no cap).
+        on; None: 30). ``when: auto``: the cap on probing seconds per learning episode (0 = no
+        cap; None: :func:`default_cap` of the learner's window, resolved by :meth:`resolved`).
     when
         ``"auto"`` (the learner decides, module docstring) or ``"restart"``.
     scale
@@ -75,7 +91,7 @@ class ProbingConfig:
 
     kind: str = "sines"
     amplitude: float = 0.05
-    duration: float = 30.0
+    duration: float | None = None
     components: int = 8
     f_min: float = 0.1
     f_max: float = 5.0
@@ -97,10 +113,18 @@ class ProbingConfig:
                               "use scale: absolute with when: restart")
         return replace(self, kind=choice(self.kind, "probing.kind", KINDS),
                        amplitude=positive(self.amplitude, "probing.amplitude", allow_zero=True),
-                       duration=positive(self.duration, "probing.duration", allow_zero=True),
+                       duration=None if self.duration is None else positive(self.duration, "probing.duration",
+                                                                            allow_zero=True),
                        components=integer(self.components, "probing.components", minimum=1),
                        f_min=f_min, f_max=f_max, hold=positive(self.hold, "probing.hold"),
                        seed=integer(self.seed, "probing.seed", minimum=0), when=when, scale=scale)
+
+    def resolved(self, T: float, learn_windows: int) -> "ProbingConfig":
+        """Checked copy with an unset ``duration`` resolved for a learner of window ``T`` (s)."""
+        c = self.validated()
+        if c.duration is not None:
+            return c
+        return replace(c, duration=default_cap(T, learn_windows) if c.when == "auto" else DURATION_MIN)
 
     @property
     def available(self) -> bool:
@@ -117,6 +141,9 @@ class ProbingSignal:
 
     def __init__(self, config: ProbingConfig, m: int) -> None:
         self.config = config.validated()
+        if self.config.duration is None and self.config.available:
+            raise ConfigError("probing.duration", "unset: resolve it for the learner's window first "
+                              "(ProbingConfig.resolved)")
         self.m = int(m)
         rng = np.random.default_rng(self.config.seed)
         c = self.config
@@ -177,7 +204,7 @@ class ProbingSignal:
     def capped(self, t: float) -> bool:
         """``auto``: the episode's probing time (``duration``) is used up."""
         c = self.config
-        return self.auto and c.duration > 0 and self._first_on is not None and t >= self._first_on + c.duration
+        return self.auto and bool(c.duration) and self._first_on is not None and t >= self._first_on + c.duration
 
     def active(self, t: float) -> bool:
         """True while the signal is on at ``t``."""
@@ -186,7 +213,7 @@ class ProbingSignal:
             return False
         if self.auto:
             return self._on and not self.capped(t) and self._amplitude > 0
-        return c.duration == 0 or self.start <= t < self.start + c.duration
+        return not c.duration or self.start <= t < self.start + c.duration
 
     def __call__(self, t: float) -> np.ndarray:
         """``e(t)``, shape ``(m,)`` (zeros when off)."""

@@ -96,6 +96,9 @@ ADAPTIVE_PARAMS = {
 }
 _PROBE = ProbingConfig()
 PROBING_PARAMS = {name: (getattr(_PROBE, name), f"probing: {name}") for name in ProbingConfig.__dataclass_fields__}
+#: ``learner.probing.duration`` below 0 (the default): unset, the learner's rule (core: None)
+PROBING_PARAMS["duration"] = (-1.0, "probing: s after each restart (when: restart), or the cap per learning episode "
+                              "(auto; 0 = no cap); < 0: the default rule (auto: max(30 s, 4 T), restart: 30 s)")
 LEARNER_TYPES = ("gpi", "offpolicy", "adaptive_lqr")
 
 
@@ -136,8 +139,9 @@ class GpiControllerNode(Node):
         else:
             self._learner_params = OFFPOLICY_PARAMS
             probing_defaults = OffPolicyConfig().probing
-        self.options["probing"] = {key: declare(self, f"learner.probing.{key}", getattr(probing_defaults, key), text)
-                                   for key, (default, text) in PROBING_PARAMS.items()}
+        self.options["probing"] = {key: declare(self, f"learner.probing.{key}", default if getattr(
+                                       probing_defaults, key) is None else getattr(probing_defaults, key), text)
+                                   for key, (default, text) in PROBING_PARAMS.items()}  # (None: the rule)
         for key, (default, text) in self._learner_params.items():
             self.options[key] = declare(self, f"learner.{key}", default, text)
         self.status_period = declare(self, "status_period", 1.0, "simulation seconds between periodic gpi_status")
@@ -174,6 +178,10 @@ class GpiControllerNode(Node):
                                f"{self.learner.config.probing.kind} ({self.learner.config.probing.when})")
 
     def _make_learner(self, options: dict):
+        probing = dict(options.get("probing") or {})
+        if probing.get("duration") is not None and probing["duration"] < 0:  # the parameter's "unset"
+            probing["duration"] = None
+        options = dict(options, probing=probing)
         if self.learner_type == "gpi":
             return make_gpi_learner(options, self.B, self.Q, self.R)
         if self.learner_type == "adaptive_lqr":
@@ -322,8 +330,9 @@ class GpiControllerNode(Node):
                 f"never received {len(self.not_received)} seq range(s){ranges}")
 
     def destroy_node(self) -> None:
-        self.get_logger().info(self.reception())
-        self.backlog.report(self.get_logger(), self.name)
+        if hasattr(self, "backlog"):  # (not when the constructor failed: its error is what the user must see)
+            self.get_logger().info(self.reception())
+            self.backlog.report(self.get_logger(), self.name)
         super().destroy_node()
 
     def _publish_status(self, state: cdr.StateView, kind: str, event: LearnerEvent | None) -> None:
