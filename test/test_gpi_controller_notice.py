@@ -89,7 +89,10 @@ def test_node_probing_cap_is_the_scenario_rule_for_a_large_plant(ros, kind):
     B, Q, R = np.array(b).reshape(n, 1), np.eye(n), np.eye(1)
     entry = (make_gpi_learner({"initial_gain": [gain]}, B, Q, R) if kind == "gpi"
              else make_offpolicy_learner({"initial_gain": [gain]}, n, 1, Q, R))
-    node = _node({"learner.type": kind, "model.n": n, "model.b": b, "initial_gain": gain})
+    given = {"learner.type": kind, "model.n": n, "initial_gain": gain}
+    if kind == "gpi":  # the off-policy learner needs no B: a user does not give model.b for it
+        given["model.b"] = b
+    node = _node(given)
     try:
         assert node.learner.config == entry.config
         T = node.learner.config.T
@@ -102,3 +105,9 @@ def test_node_probing_cap_is_the_scenario_rule_for_a_large_plant(ros, kind):
         assert node.learner.config.probing.duration == 12.5
     finally:
         node.destroy_node()
+
+
+def test_gpi_without_model_b_on_a_plant_other_than_the_papers_is_refused_by_name(ros):
+    # the paper's B is the default for n = 4, m = 1 only; a 6-state gpi_controller must be told B
+    with pytest.raises(Exception, match="model.b"):
+        _node({"model.n": 6, "initial_gain": [0.0] * 5 + [1.0]})

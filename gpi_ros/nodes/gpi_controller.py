@@ -111,9 +111,12 @@ class GpiControllerNode(Node):
         self.name = declare(self, "name", "gpi", "controller name: ForceCommand.source", read_only=True)
         n = declare(self, "model.n", 4, "state dimension", read_only=True)
         m = declare(self, "model.m", 1, "input dimension", read_only=True)
-        b = declare(self, "model.b", [0.0, 0.0, 0.0, 1.0], "input matrix B, n*m row-major (the only model "
-                    "knowledge GPI needs)", read_only=True)
-        self.B = flat_matrix(b, "model.b", n, m)
+        # the paper's B is the default for its plant only: for any other n, m gpi (and adaptive_lqr model A)
+        # need model.b given; offpolicy and adaptive_lqr model AB do not use it
+        b = declare(self, "model.b", [0.0, 0.0, 0.0, 1.0] if (n, m) == (4, 1) else Parameter.Type.DOUBLE_ARRAY,
+                    "input matrix B, n*m row-major (the only model knowledge GPI needs; default: the paper's "
+                    "[0, 0, 0, 1] for n = 4, m = 1, else required by gpi and adaptive_lqr model A)", read_only=True)
+        self.B = flat_matrix(b, "model.b", n, m) if b else None
         self.Q, self.R = declare_cost(self, n, m)
         self.n, self.m = n, m
         self.learner_type = declare(self, "learner.type", "gpi", "gpi (needs B), offpolicy (needs neither A nor B) "
@@ -183,8 +186,14 @@ class GpiControllerNode(Node):
             probing["duration"] = None
         options = dict(options, probing=probing)
         if self.learner_type == "gpi":
+            if self.B is None:
+                raise ConfigError("model.b", f"required for learner.type gpi with model.n = {self.n}, model.m = "
+                                  f"{self.m}: the input matrix B, {self.n * self.m} values row-major")
             return make_gpi_learner(options, self.B, self.Q, self.R)
         if self.learner_type == "adaptive_lqr":
+            if self.B is None and options.get("model") == "A":
+                raise ConfigError("model.b", f"required for adaptive_lqr model A with model.n = {self.n}, model.m = "
+                                  f"{self.m}: the input matrix B, {self.n * self.m} values row-major")
             return make_adaptive_lqr(options, self.n, self.m, self.Q, self.R, self.B)
         return make_offpolicy_learner(options, self.n, self.m, self.Q, self.R)
 
