@@ -310,7 +310,9 @@ def capture_first_decision(scenario: Scenario, name: str, kinds: tuple[str, ...]
     """
     spec = scenario.controller(name)
     traj = simulate(scenario, build_controller(spec, scenario), name=name)
-    decisions = [e for e in traj.events if e.kind in kinds and (e.kind == "update" or e.reason.startswith("window"))]
+    # window-end decisions only (early fits come at sub-interval ends, not from _decide)
+    decisions = [e for e in traj.events if e.kind in kinds and (e.kind == "update" and "early fit" not in e.reason
+                                                                or e.reason.startswith("window"))]
     first = next((e for e in decisions if e.kind == "update"), decisions[0] if decisions else None)
     if first is None:
         raise BenchError(f"{name}: no window-end decision of kind {', '.join(kinds)} in the run")

@@ -60,3 +60,24 @@ class Probe:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def lockstep_against_offline(scenario, controllers: list[str], out, timeout: float) -> tuple[Any, dict, dict]:
+    """Run ``controllers`` of ``scenario`` through the real nodes in lockstep (one plant each, separate
+    OS processes, recorded) and offline. Returns ``(launch result, gpi-ros analyze summary of the bag,
+    offline summary)``: the ROS run and its independent truth."""
+    from gpi_ros.analysis import analyze
+    from gpi_ros.core.metrics import summarize
+    from gpi_ros.core.runner import run_scenario
+    from gpi_ros.launcher import launch
+    from gpi_ros.stack import build_stack
+
+    stack = build_stack(scenario, clock_mode="lockstep", controllers=controllers, extra_subscribers=1)
+    result = launch(stack, out / "run", record=True, progress=False, timeout=timeout)
+    ros = analyze([result.bag], out / "analysis")
+    return result, ros, summarize(scenario, run_scenario(scenario, controllers))
+
+
+def decisions(summary: dict, name: str, kinds: tuple[str, ...] = ("update", "restart", "halt")) -> list[tuple]:
+    """``(t, kind)`` of a controller's learner decisions in a summary (times rounded to 1 µs)."""
+    return [(round(e["t"], 6), e["kind"]) for e in summary["controllers"][name]["events"] if e["kind"] in kinds]

@@ -11,12 +11,9 @@ import copy
 
 import pytest
 
-from gpi_ros.analysis import analyze
-from gpi_ros.core.metrics import summarize
-from gpi_ros.core.runner import run_scenario
 from gpi_ros.core.scenario import parse_scenario
-from gpi_ros.launcher import launch
 from gpi_ros.stack import build_stack
+from ros_helpers import decisions, lockstep_against_offline
 
 SCENARIO = {
     "name": "adaptive_lqr_lockstep", "duration": 12.0, "rate_hz": 1000.0,
@@ -34,12 +31,8 @@ DECISIONS = ("update", "restart")
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    scenario = parse_scenario(copy.deepcopy(SCENARIO))
-    stack = build_stack(scenario, clock_mode="lockstep", controllers=CONTROLLERS, extra_subscribers=1)
-    out = tmp_path_factory.mktemp("adaptive_lockstep")
-    result = launch(stack, out / "run", record=True, progress=False, timeout=300.0)
-    ros = analyze([result.bag], out / "analysis")
-    offline = summarize(scenario, run_scenario(scenario, CONTROLLERS))
+    _, ros, offline = lockstep_against_offline(parse_scenario(copy.deepcopy(SCENARIO)), CONTROLLERS,
+                                               tmp_path_factory.mktemp("adaptive_lockstep"), 300.0)
     return ros, offline
 
 
@@ -56,9 +49,8 @@ def test_node_parameters_select_the_model():
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_decisions_and_cost_match_the_offline_runner(run, name):
     ros, offline = run
-    through_ros = [(round(e["t"], 6), e["kind"]) for e in ros["controllers"][name]["events"] if e["kind"] in DECISIONS]
-    in_sim = [(round(e["t"], 6), e["kind"]) for e in offline["controllers"][name]["events"] if e["kind"] in DECISIONS]
-    assert through_ros == in_sim and any(kind == "restart" for _, kind in in_sim)
+    in_sim = decisions(offline, name, DECISIONS)
+    assert decisions(ros, name, DECISIONS) == in_sim and any(kind == "restart" for _, kind in in_sim)
     for phase_ros, phase_sim in zip(ros["controllers"][name]["J_phases"], offline["controllers"][name]["J_phases"]):
         assert phase_ros["J"] == pytest.approx(phase_sim["J"], rel=0.01), (name, phase_ros, phase_sim)
     assert ros["controllers"][name]["missed_periods"] == 0

@@ -16,16 +16,11 @@ import pytest
 import yaml
 from scipy.linalg import solve_continuous_are
 
-from gpi_ros.analysis import analyze
-from gpi_ros.core.metrics import summarize
-from gpi_ros.core.runner import run_scenario
 from gpi_ros.core.scenario import parse_scenario
-from gpi_ros.launcher import launch
-from gpi_ros.stack import build_stack
+from ros_helpers import decisions, lockstep_against_offline
 
 ROOT = Path(__file__).resolve().parents[1]
 LEARNERS = ["gpi", "offpolicy"]
-DECISIONS = ("update", "restart", "halt")
 
 
 def chain_care_gain(n_masses: int) -> np.ndarray:
@@ -44,21 +39,15 @@ def chain_care_gain(n_masses: int) -> np.ndarray:
 def run(tmp_path_factory):
     data = yaml.safe_load((ROOT / "config" / "suite" / "chain6_two_damages.yaml").read_text())
     data.update(duration=60.0, events=[], controllers={k: data["controllers"][k] for k in LEARNERS})
-    scenario = parse_scenario(data)
-    stack = build_stack(scenario, clock_mode="lockstep", controllers=LEARNERS, extra_subscribers=1)
-    out = tmp_path_factory.mktemp("chain6_lockstep")
-    result = launch(stack, out / "run", record=True, progress=False, timeout=900.0)
-    ros = analyze([result.bag], out / "analysis")
-    offline = summarize(scenario, run_scenario(scenario, LEARNERS))
+    _, ros, offline = lockstep_against_offline(parse_scenario(data), LEARNERS, tmp_path_factory.mktemp("chain6"), 900.0)
     return ros, offline
 
 
 @pytest.mark.parametrize("name", LEARNERS)
 def test_the_chain_learns_through_the_nodes_as_offline(run, name):
     ros, offline = run
-    through_ros = [(round(e["t"], 6), e["kind"]) for e in ros["controllers"][name]["events"] if e["kind"] in DECISIONS]
-    in_sim = [(round(e["t"], 6), e["kind"]) for e in offline["controllers"][name]["events"] if e["kind"] in DECISIONS]
-    assert through_ros == in_sim and any(kind == "update" for _, kind in in_sim)
+    in_sim = decisions(offline, name)
+    assert decisions(ros, name) == in_sim and any(kind == "update" for _, kind in in_sim)
     assert ros["controllers"][name]["J_phases"][0]["J"] == pytest.approx(offline["controllers"][name]["J_phases"][0]["J"],
                                                                          rel=0.01)
     assert ros["controllers"][name]["missed_periods"] == 0

@@ -14,12 +14,8 @@ import pytest
 from mcap_ros2.reader import read_ros2_messages
 from rosbags.highlevel import AnyReader
 
-from gpi_ros.analysis import analyze
-from gpi_ros.core.metrics import summarize
-from gpi_ros.core.runner import run_scenario
 from gpi_ros.core.scenario import load_scenario
-from gpi_ros.launcher import launch
-from gpi_ros.stack import build_stack
+from ros_helpers import decisions, lockstep_against_offline
 
 ROOT = Path(__file__).resolve().parents[1]
 CONTROLLERS = ["gpi", "lqr", "offpolicy"]
@@ -29,11 +25,8 @@ DECISIONS = ("update", "restart", "halt")
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     scenario = load_scenario(ROOT / "config" / "paper.yaml")
-    stack = build_stack(scenario, clock_mode="lockstep", controllers=CONTROLLERS, extra_subscribers=1)
-    out = tmp_path_factory.mktemp("paper_lockstep")
-    result = launch(stack, out / "run", record=True, progress=False, timeout=600.0)
-    ros = analyze([result.bag], out / "analysis")
-    offline = summarize(scenario, run_scenario(scenario, CONTROLLERS))
+    result, ros, offline = lockstep_against_offline(scenario, CONTROLLERS, tmp_path_factory.mktemp("paper_lockstep"),
+                                                    600.0)
     return scenario, result, ros, offline
 
 
@@ -64,9 +57,7 @@ def test_cost_per_phase_matches_the_offline_runner(run, name):
 @pytest.mark.parametrize("name", ["gpi", "offpolicy"])
 def test_learner_decisions_happen_at_the_same_times(run, name):
     _, _, ros, offline = run
-    through_ros = [(round(e["t"], 6), e["kind"]) for e in ros["controllers"][name]["events"] if e["kind"] in DECISIONS]
-    in_sim = [(round(e["t"], 6), e["kind"]) for e in offline["controllers"][name]["events"] if e["kind"] in DECISIONS]
-    assert through_ros == in_sim
+    assert decisions(ros, name, DECISIONS) == decisions(offline, name, DECISIONS)
     assert ros["controllers"][name]["detection_delay_s"] == pytest.approx(
         offline["controllers"][name]["detection_delay_s"], abs=1e-6)
 
