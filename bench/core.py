@@ -23,7 +23,7 @@ Every measurement uses the scenarios of ``config/paper.yaml`` and
    N = 2 ... 8 masses (n = 4 ... 16 states, L = 10 ... 136 quadratic features), force on the
    last mass, probing on all the time (Gaussian values of 0.1 N held 20 ms: broadband, so that
    every window excites all L quadratic directions), rows
-   of ``h = 20 ms``: ``gpi`` with ``n = 2L`` sub-intervals (1 sweep, the default),
+   of ``h = 20 ms``: ``gpi`` with ``n = 2L`` sub-intervals (up to 20 sweeps, the default),
    ``offpolicy`` with ``n = 2(L + mn)`` (its default 30 policy iterations at most),
    ``adaptive_lqr`` (both models), all with their other defaults. The first update of each
    run (the first refusal if there is none in three windows) is timed (``--scale-calls``
@@ -32,6 +32,12 @@ Every measurement uses the scenarios of ``config/paper.yaml`` and
    checks: the refusal comes after the solve), an update ``sweeps`` (gpi) or ``iterations``
    (offpolicy) fits; the adaptive LQR's decision does not grow with the rows (RLS
    statistics), an update is one CARE. Target: one update at n = 12 (L = 78) within 2 ms.
+
+5. ``suite update``: a real window-end update at n = 12, the first of the suite's 6-mass chain
+   (config/suite/chain6_two_damages.yaml, the defaults: while the episode is unconfirmed the fit
+   reads up to 4 windows of rows), with its floor measured in the same run: one
+   ``numpy.linalg.lstsq`` of the shape the update solves (and of one window's). An update is
+   ``sweeps`` (gpi) or ``iterations`` (offpolicy) such solves plus building their rows.
 
 Nothing here is a test: the script only prints numbers and PASS/FAIL against the
 targets; its exit code is 0 whatever the numbers are.
@@ -56,6 +62,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 import scipy
 
 from machine import cpu_model  # noqa: E402  (bench/machine.py)
@@ -151,6 +158,7 @@ def main(argv: list[str] | None = None) -> int:
         rows += bench_updates(scenarios, args.repeat)
         rows += bench_per_sample(scenarios)
     rows += bench_scale(args.scale_calls)
+    rows += bench_suite_update(min(args.scale_calls, 10))
     facts["loadavg_end"] = _loadavg()
     print(format_facts(facts))
     print()
@@ -268,6 +276,41 @@ def bench_scale(calls: int) -> list[Row]:
             rows.append(row)
             print(f"scale: {row.config} {name}: {_duration(row.median, 'scale')} ({label})", file=sys.stderr,
                   flush=True)
+    return rows
+
+
+def bench_suite_update(calls: int) -> list[Row]:
+    """A real window-end update at n = 12 (L = 78): the first one of the suite's 6-mass chain with its
+    `gpi` and `offpolicy` entries (the defaults; 4 windows of rows while the episode is unconfirmed),
+    and its floor measured in the same run: one LAPACK least-squares solve (``numpy.linalg.lstsq``) of
+    the shape that update solves, and of one window's (the scale rows)."""
+    data = yaml.safe_load((ROOT / "config" / "suite" / "chain6_two_damages.yaml").read_text())
+    data["controllers"] = {k: data["controllers"][k] for k in ("gpi", "offpolicy")}
+    scenario = parse_scenario(data)
+    rows = []
+    rng = np.random.default_rng(0)
+    for name in ("gpi", "offpolicy"):
+        capture = capture_first_decision(scenario, name, kinds=("update",), same_sweeps=False)
+        times, sweeps = time_decide(capture, calls, check=False)
+        learner = capture.at_decide
+        unknowns = learner.L + (learner.m * learner.n_states if name == "offpolicy" else 0)
+        rows.append(Row(group="suite update", what=f"window-end update at t = {capture.t:g} s ({sweeps} "
+                        f"sweeps/iterations, up to {learner._learn_rows} rows)", config="chain6_two_damages: n = 12, "
+                        f"L = 78", controller=name, median=statistics.median(times), min=min(times),
+                        mean=statistics.fmean(times), p99=float(np.percentile(times, 99)), max=max(times),
+                        n=len(times), target=SCALE_TARGET_S))
+        for shape in ((learner._learn_rows, unknowns), (learner.config.n, unknowns)):
+            A, b = rng.standard_normal(shape), rng.standard_normal(shape[0])
+            floor = []
+            for i in range(calls * 3 + 1):
+                start = time.perf_counter()
+                np.linalg.lstsq(A, b, rcond=None)
+                if i:
+                    floor.append(time.perf_counter() - start)
+            rows.append(Row(group="suite update", what=f"floor: one numpy.linalg.lstsq {shape[0]} x {shape[1]}",
+                            config="chain6_two_damages: n = 12, L = 78", controller=name,
+                            median=statistics.median(floor), min=min(floor), mean=statistics.fmean(floor),
+                            p99=float(np.percentile(floor, 99)), max=max(floor), n=len(floor)))
     return rows
 
 
