@@ -212,7 +212,7 @@ def test_rows_stored_as_subintervals_close_equal_the_rows_built_from_the_statist
     S, W = learner._stats, learner.weights
     for anchored in (False, True):
         stored = _gpi_rows(S, W, recent=learner.subintervals_closed, anchored=anchored, own=True)
-        built = _gpi_rows(S, W, recent=learner.subintervals_closed, anchored=anchored)
+        built = _gpi_rows(S, W, recent=learner.subintervals_closed, anchored=anchored, dd=learner._dd)
         np.testing.assert_allclose(stored[0], built[0], rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(stored[1], built[1], rtol=1e-12, atol=1e-15)
     assert learner._own_rows_of is learner.weights
@@ -358,3 +358,37 @@ def test_non_finite_sample_restarts_from_w0_without_raising():
     # the next finite sample starts a new window
     assert learner.observe(4.01, np.array([0.1, 0.0]), np.zeros(1)) == []
     assert learner.window_start == pytest.approx(4.01)
+
+
+def test_linear_quadratic_rows_from_the_state_integral_equal_the_stored_input_gradient_products():
+    # quadratic basis and constant B: the rows keep ∫xx' and form S_l E = M(I_xx V R⁻¹); the same
+    # learner with B given as a function g(x) = B keeps the L x L products S_l = ∫ D R⁻¹ D' (the
+    # general path, its own checks): fed the same samples, its rows are the truth for any E
+    # (2-input plant, R not I; single samples and batches both)
+    from gpi_ros.core.gpi import _dd_general, _gpi_rows, weights_from_gain
+    rng = np.random.default_rng(4)
+    n, m = 6, 2
+    A = rng.standard_normal((n, n)) - 2.0 * np.eye(n)
+    B = rng.standard_normal((n, m))
+    Q, R = np.eye(n), np.array([[2.0, 0.3], [0.3, 1.0]])
+    basis = QuadraticBasis(n)
+    W0 = weights_from_gain(basis, B, R, np.zeros((m, n)))
+    config = GpiConfig(T=2.0, n=40, eager=False, probing={"kind": "none"})
+    fast, batched = GpiLearner(basis, B, Q, R, W0, config), GpiLearner(basis, B, Q, R, W0, config)
+    general = GpiLearner(basis, lambda x: B, Q, R, W0, config)
+    assert fast._linear and not general._linear
+    dt, steps = 1e-3, 1990  # inside the first window: no decision yet, the same rows in all three
+    Ad = np.eye(n) + dt * A
+    T, X, U = np.arange(steps) * dt, np.zeros((steps, n)), np.zeros((steps, m))
+    x = rng.standard_normal(n)
+    for k in range(steps):
+        X[k], U[k] = x, np.sin(np.outer(np.arange(1, m + 1), [0.7, 1.9, 3.1]) * T[k]).sum(axis=1)
+        assert not fast.observe(T[k], x, U[k]) and not general.observe(T[k], x, U[k])
+        x = Ad @ x + dt * (B @ U[k])
+    batched.observe_batch(T, X, U)
+    assert fast.subintervals_closed == general.subintervals_closed == batched.subintervals_closed == 39
+    for E in (W0, rng.standard_normal(basis.L)):
+        truth = _gpi_rows(general._stats, E, recent=39, dd=_dd_general)
+        for learner in (fast, batched):
+            for a, b in zip(_gpi_rows(learner._stats, E, recent=39, dd=learner._dd), truth):
+                np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)

@@ -250,8 +250,15 @@ class GpiConfig:
         )
 
 
+def _dd_general(S: RowBuffer, idx: slice, E: np.ndarray) -> np.ndarray:
+    """``S_l E`` for the rows ``idx`` from the stored ``S_l = ∫ D R⁻¹ D'`` (any basis and input map)."""
+    L = E.shape[0]
+    return (S.DD[idx].reshape(-1, L) @ E).reshape(-1, L)  # one matrix-vector product, not k small ones
+
+
 def _gpi_rows(S: RowBuffer, E: np.ndarray | None, recent: int | None = None,
-              anchored: bool = False, own: bool = False) -> tuple[np.ndarray, np.ndarray]:
+              anchored: bool = False, own: bool = False,
+              dd: Callable[[RowBuffer, slice, np.ndarray], np.ndarray] = _dd_general) -> tuple[np.ndarray, np.ndarray]:
     """``(Φ̂, Ψ̂)`` of the ``recent`` last committed rows of ``S`` (all if None), oldest first.
 
     ``E`` is the evaluated policy's weights; ``E=None`` gives the paper's literal
@@ -262,7 +269,8 @@ def _gpi_rows(S: RowBuffer, E: np.ndarray | None, recent: int | None = None,
     least squares on them is the generalized least squares for that noise.
     With ``own`` the rows are the ones stored as each sub-interval closed (``phi_own``,
     ``psi_own``: the same rows for the weights of the window's own policy, see
-    :meth:`GpiLearner._store_own_row`), so the decision does not rebuild them.
+    :meth:`GpiLearner._store_own_row`), so the decision does not rebuild them. ``dd(S, idx, E)``
+    gives ``S_l E`` per row (:func:`_dd_general`, or the learner's linear-quadratic form).
     """
     idx = S.indices(recent)
     if own:
@@ -270,8 +278,7 @@ def _gpi_rows(S: RowBuffer, E: np.ndarray | None, recent: int | None = None,
     elif E is None:
         Phi, Psi = S.phi_start[idx] - S.phi_end[idx], S.q[idx] + S.uRu[idx]
     else:
-        L = E.shape[0]
-        DDE = (S.DD[idx].reshape(-1, L) @ E).reshape(-1, L)  # one matrix-vector product, not k small ones
+        DDE = dd(S, idx, E)
         Phi, Psi = S.phi_start[idx] - S.phi_end[idx] + S.Du[idx] + 0.5 * DDE, S.q[idx] + 0.25 * (DDE @ E)
     if anchored and Psi.size:
         groups = S.window[idx]
@@ -329,10 +336,21 @@ class GpiLearner(WindowedLearner):
         self._learn_rows = self.config.n * (memory if self.config.mode == "paper" else max(memory, LEARN_WINDOWS))
         # per-sub-interval integrals (module docstring); committed rows stay valid data for
         # evaluating any policy until the dynamics change, so a fit may use several windows
+        # S_l = ∫ D R⁻¹ D': with the quadratic basis and a constant B, D(x) = M x is linear, so
+        # S_l = Σ_jk R⁻¹_jk M_j (∫ x x') M_k' and the rows keep ∫ x x' (n x n) instead of S_l (L x L):
+        # 144 numbers instead of 6084 per row at n = 12, and S_l E costs O(n² m + n m L) instead of O(L²)
+        integrals = dict(Ixx=(n, n)) if self._linear else dict(DD=(L, L))
         self._stats = RowBuffer(self._learn_rows + 1, x_start=(n,), x_end=(n,), phi_start=(L,), phi_end=(L,),
                                 phi_own=(L,), psi_own=(),
                                 q=(), uRu=(),
-                                Du=(L,), DD=(L, L))
+                                Du=(L,), **integrals)
+        if self._linear:
+            D3 = self._D_map.reshape(n, L, m)          # D(x)[l, j] = Σ_k x_k D3[k, l, j]
+            self._D3 = D3
+            self._Dm2 = D3.transpose(0, 2, 1).reshape(n * m, L)
+            self._dd = self._dd_linear
+        else:
+            self._dd = _dd_general
         self._prev_D: np.ndarray | None = None  # D(x_prev), cached between batches
         self._last_cond = float("nan")
         self._own_rows_of: np.ndarray | None = None  # weights the stored phi_own/psi_own rows are for
@@ -419,10 +437,17 @@ class GpiLearner(WindowedLearner):
         self._prev_D = self._input_gradient(x[None, :])[0]
         self._own_rows_of = self.weights  # the policy of this window (weights never change in place)
 
+    def _dd_linear(self, S: RowBuffer, idx: slice, E: np.ndarray) -> np.ndarray:
+        """``S_l E`` for the rows ``idx`` in the linear-quadratic case: with ``V = Σ_l E_l M[:, l, :]``
+        (``n x m``), ``S_l E = M (I_xx,l V R⁻¹)`` (identical to the stored-``S_l`` product up to rounding)."""
+        VR = np.einsum("klm,l->km", self._D3, E) @ self._Rinv
+        Z = S.Ixx[idx] @ VR                                      # (rows, n, m)
+        return Z.reshape(Z.shape[0], -1) @ self._Dm2
+
     def _row(self, row: int, E: np.ndarray) -> tuple[np.ndarray, float]:
         """``(Φ̂_l(E), Ψ̂_l(E))`` of one committed row (module docstring)."""
         S = self._stats
-        DDE = S.DD[row] @ E
+        DDE = self._dd(S, slice(row, row + 1), E)[0]
         return S.phi_start[row] - S.phi_end[row] + S.Du[row] + 0.5 * DDE, float(S.q[row] + 0.25 * (DDE @ E))
 
     def _store_own_row(self, row: int) -> None:
@@ -445,7 +470,10 @@ class GpiLearner(WindowedLearner):
         S.q[row] += w @ np.sum((Xall @ self.Q) * Xall, axis=1)
         S.uRu[row] += dt @ np.sum((U @ self.R) * U, axis=1)
         S.Du[row] += np.tensordot(Dall[:-1] + Dall[1:], (0.5 * dt)[:, None] * U, axes=([0, 2], [0, 1]))
-        S.DD[row] += np.tensordot((Dall @ self._Rinv) * w[:, None, None], Dall, axes=([0, 2], [0, 2]))
+        if self._linear:
+            S.Ixx[row] += (Xall * w[:, None]).T @ Xall
+        else:
+            S.DD[row] += np.tensordot((Dall @ self._Rinv) * w[:, None, None], Dall, axes=([0, 2], [0, 2]))
         self._prev_D = D[-1]
 
     def _accumulate_one(self, x_prev: np.ndarray, dt: float, x: np.ndarray, u: np.ndarray) -> None:
@@ -459,7 +487,10 @@ class GpiLearner(WindowedLearner):
         S.q[row] += half * (x_prev @ self.Q @ x_prev + x @ self.Q @ x)
         S.uRu[row] += dt * (u @ self.R @ u)
         S.Du[row] += half * ((D_prev + D) @ u)
-        S.DD[row] += half * (D_prev @ Rinv @ D_prev.T + D @ Rinv @ D.T)
+        if self._linear:
+            S.Ixx[row] += half * (np.outer(x_prev, x_prev) + np.outer(x, x))
+        else:
+            S.DD[row] += half * (D_prev @ Rinv @ D_prev.T + D @ Rinv @ D.T)
         self._prev_D = D
 
     # --------------------------------------------------------------- decisions
@@ -556,7 +587,7 @@ class GpiLearner(WindowedLearner):
     def _decide_robust(self, t: float) -> list[LearnerEvent]:
         c = self.config
         first_rows = _gpi_rows(self._stats, self.weights, recent=self._closed, anchored=c.anchored,
-                               own=self._own_rows_of is self.weights)
+                               own=self._own_rows_of is self.weights, dd=self._dd)
         Phi, Psi = first_rows
         eps = Psi - Phi @ self.weights
         r = _norm(eps)
@@ -607,7 +638,7 @@ class GpiLearner(WindowedLearner):
             if sweep == 0 and first_rows is not None:  # the rows just built for the halt test
                 Phi, Psi = first_rows
             else:
-                Phi, Psi = _gpi_rows(self._stats, E, recent=recent, anchored=c.anchored)
+                Phi, Psi = _gpi_rows(self._stats, E, recent=recent, anchored=c.anchored, dd=self._dd)
             W, cond, problem = self._fit(Phi, Psi)
             if sweep == 0:
                 self._last_cond = cond
