@@ -174,7 +174,9 @@ class GpiConfig:
         Windows of rows the robust fit uses (the newest ``memory * n`` sub-intervals since
         the last restart); 1 = only the window just finished, as in the paper. Until the first
         accepted update after a (re)start the robust fit uses up to ``max(memory, 4)`` windows
-        of rows since the (re)start (:data:`~gpi_ros.core.windowing.LEARN_WINDOWS`).
+        of rows since the (re)start (:data:`~gpi_ros.core.windowing.LEARN_WINDOWS`), and so does a
+        window whose last ``memory`` windows do not excite the basis while no second update has
+        confirmed the first (the learning episode is not over).
     max_gap
         Longest step (s) treated as data; longer ones drop the window (default ``T/n``).
     eager

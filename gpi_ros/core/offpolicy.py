@@ -54,12 +54,15 @@ class OffPolicyConfig:
     iterations, tol
         Policy iterations per window, and the relative gain change that ends them.
     cond_max
-        Largest accepted condition number of the stacked equations (rank condition).
+        Largest accepted condition number of the stacked equations (rank condition); 1e8, GPI's:
+        the rows carry the trapezoidal rule's O(h²) error, and fits at cond 1e9-1e10 were wrong
+        on the 4- to 6-mass chains at 1 kHz (docs/algorithm.md, section 4).
     delta2, detect_consecutive, noise_floor
         Change detection, as for the GPI learner (normalized per sub-interval).
     memory
         Windows of rows used by each fit (up to ``max(memory, 4)`` windows since the (re)start
-        until the first accepted fit).
+        until the first accepted fit, and for a window whose last ``memory`` windows fail the rank
+        condition while no second fit has confirmed the first).
     filter_tau
         Time constant (s) of the data prefilter (:mod:`gpi_ros.core.prefilter`); 0 = off.
     excitation_min
