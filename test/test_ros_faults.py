@@ -3,6 +3,7 @@ a GPI controller restarted mid-run, and fuzzed service requests and parameter se
 
 from __future__ import annotations
 
+import ast
 import json
 import math
 import os
@@ -72,11 +73,13 @@ def test_gpi_controller_restarted_mid_run_resumes_from_saved_weights(tmp_path):
         os.kill(first.pid, signal.SIGKILL)
         first.popen.wait(timeout=5.0)
         saved = json.loads(weights.read_text())  # the last update saved before the crash
-        probe.spin_for(1.0)  # what the killed controller sent before it died, still queued in the probe
-        status.clear()
-        group.start_node("gpi_2", "gpi_controller", gpi_args + ["-p", "resume:=true"])
-        probe.spin_until(lambda: len(status) > 0, 60.0, what="status of the restarted controller")
-        np.testing.assert_allclose(status[0].gain, np.ravel(saved["gain"]), rtol=1e-12)
+        resumed = group.start_node("gpi_2", "gpi_controller", gpi_args + ["-p", "resume:=true"])
+        # the restarted node says which gain it resumed with as it starts (its first gpi_status may already
+        # be an update: states queued while it started are learned from in one batch, backlog.py)
+        probe.spin_until(lambda: "resumed from" in resumed.log(), 60.0, what="the restarted node's resume line")
+        line = next(text for text in resumed.log().splitlines() if "resumed from" in text)
+        np.testing.assert_allclose(np.ravel(ast.literal_eval(line.split("K = ", 1)[1].strip())),
+                                   np.ravel(saved["gain"]), rtol=1e-12)
         # and it drives the plant again
         states.clear()
         probe.spin_until(lambda: any(s.controller == "gpi" and s.command_on_time for s in states), 30.0,
@@ -159,3 +162,4 @@ def test_fuzzed_parameter_sets_never_crash_the_controller(fuzz_stack, name, valu
     before = states[-1].seq
     probe.spin_until(lambda: states[-1].seq > before, 10.0, what="states still flowing")
     assert all(p.running() for p in group.processes)
+

@@ -159,7 +159,7 @@ class GpiControllerNode(Node):
         if self.resume and self.weights_file and os.path.exists(self.weights_file):
             saved = load_weights(self.weights_file)
             self.learner.resume(saved)
-            self.get_logger().info(f"resumed from {self.weights_file}: K = {np.round(self.learner.gain, 4).tolist()}")
+            self.get_logger().info(f"resumed from {self.weights_file}: K = {self.learner.gain.tolist()}")
 
         qos = declare_stream_qos(self)
         self.command_pub = self.create_publisher(ForceCommand, "command", qos)
