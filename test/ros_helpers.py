@@ -62,10 +62,12 @@ class Probe:
         rclpy.try_shutdown(context=self.context)
 
 
-def lockstep_against_offline(scenario, controllers: list[str], out, timeout: float) -> tuple[Any, dict, dict]:
+def lockstep_against_offline(scenario, controllers: list[str], out, timeout: float,
+                             plant_parameters: dict | None = None) -> tuple[Any, dict, dict]:
     """Run ``controllers`` of ``scenario`` through the real nodes in lockstep (one plant each, separate
     OS processes, recorded) and offline. Returns ``(launch result, gpi-ros analyze summary of the bag,
-    offline summary)``: the ROS run and its independent truth."""
+    offline summary)``: the ROS run and its independent truth. ``plant_parameters`` override the
+    plant nodes' parameters (e.g. ``lockstep_timeout``)."""
     from gpi_ros.analysis import analyze
     from gpi_ros.core.metrics import summarize
     from gpi_ros.core.runner import run_scenario
@@ -73,6 +75,9 @@ def lockstep_against_offline(scenario, controllers: list[str], out, timeout: flo
     from gpi_ros.stack import build_stack
 
     stack = build_stack(scenario, clock_mode="lockstep", controllers=controllers, extra_subscribers=1)
+    for node in stack.nodes:
+        if node.executable == "plant_sim":
+            node.parameters.update(plant_parameters or {})
     result = launch(stack, out / "run", record=True, progress=False, timeout=timeout)
     ros = analyze([result.bag], out / "analysis")
     return result, ros, summarize(scenario, run_scenario(scenario, controllers))

@@ -39,7 +39,12 @@ def chain_care_gain(n_masses: int) -> np.ndarray:
 def run(tmp_path_factory):
     data = yaml.safe_load((ROOT / "config" / "suite" / "chain6_two_damages.yaml").read_text())
     data.update(duration=60.0, events=[], controllers={k: data["controllers"][k] for k in LEARNERS})
-    _, ros, offline = lockstep_against_offline(parse_scenario(data), LEARNERS, tmp_path_factory.mktemp("chain6"), 900.0)
+    # a lockstep plant steps without the command after lockstep_timeout (1 s, counted as missed): the
+    # 6-mass chain's early fits (up to 1080 rows, every sub-interval until the first update) make an
+    # observe take up to 26 ms on a quiet machine, and under a CI run's load the plant twice waited
+    # more than 1 s for the off-policy command; lockstep is meant to wait for the learner
+    _, ros, offline = lockstep_against_offline(parse_scenario(data), LEARNERS, tmp_path_factory.mktemp("chain6"), 900.0,
+                                               plant_parameters={"lockstep_timeout": 30.0})
     return ros, offline
 
 
