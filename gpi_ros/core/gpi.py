@@ -601,10 +601,7 @@ class GpiLearner(WindowedLearner):
         rows = self._fit_rows if self._value_of is not None else self._learn_rows
         accepted, problem, sweeps, excitation = self._sweep_fit(  # (reuse the halt test's rows if they are all)
             self.weights, first_rows if min(rows, self._stats.count) <= self._closed else None, rows)
-        if accepted is None and excitation and self.learning and rows < min(self._learn_rows, self._stats.count):
-            # not confirmed yet (one update, no second agreeing one) and the last `memory` windows do not
-            # excite the basis: fit every row since the (re)start, as the first fit did (rows stay exact
-            # for any policy; the 6-mass chain's first fit needed 47 s of rows, one window is 11.7 s)
+        if accepted is None and excitation and self._refit_on_every_row(rows, self._stats.count):
             accepted, problem, sweeps, excitation = self._sweep_fit(self.weights, None, self._learn_rows)
         if accepted is not None and problem.endswith(_NOT_EXCITED) and self._value_of is None:
             # no estimate yet and the sweeps ran out of excitation: no half-improved first policy

@@ -293,27 +293,23 @@ class OffPolicyLearner(WindowedLearner):
             self._not_excited(t, self.R)
             return []
         accepted, problem, iterations, excitation = self._iterate(idx)
-        if (not early and accepted is None and excitation and self.learning
-                and recent < min(self._learn_rows, self._rows.count)):
-            # not confirmed yet (one fit, no second agreeing one) and the last `memory` windows fail the
-            # rank condition: every row since the (re)start, as the first fit used (valid for any input)
+        if not early and accepted is None and excitation and self._refit_on_every_row(recent, self._rows.count):
             idx = self._rows.indices(self._learn_rows)
             accepted, problem, iterations, excitation = self._iterate(idx)
+        if not early and accepted is not None and problem:
+            if problem.startswith(_NOT_PD):
+                # the iteration that failed evaluated the gain this fit would apply: its value is not positive
+                # definite, i.e. the data say it does not stabilize; keep the current gain
+                accepted, problem = None, f"the improved gain is not applied: its {problem}"
+            elif self._fit is None:
+                # no estimate since the (re)start and the iterations stopped short: no half-improved first
+                # gain (a Kleinman step from a weakly damping K0 is far from K*: 748 % on chain5 after the break)
+                excitation = excitation or problem.startswith("rank condition")
+                accepted, problem = None, f"iterations stopped after {iterations}: {problem}"
         if excitation:
             self._not_excited(t, self.R)
         if early and (accepted is None or problem):  # only a finished iteration: no half-improved gain
             return []
-        if accepted is not None and problem.startswith(_NOT_PD):
-            # the iteration that failed evaluated the gain this fit would apply: its value is not positive
-            # definite, i.e. the data say it does not stabilize; keep the current gain
-            accepted, problem = None, f"the improved gain is not applied: its {problem}"
-        if self._fit is None and accepted is not None and problem:
-            # no estimate since the (re)start and the iterations stopped short: no half-improved first gain
-            # (a Kleinman step from a weakly damping K0 is far from K*: 748 % on chain5 after the break)
-            if problem.startswith("rank condition") and not excitation:
-                excitation = True
-                self._not_excited(t, self.R)
-            accepted, problem = None, f"iterations stopped after {iterations}: {problem}"
         if accepted is None:
             note = "" if self.learning else " (learning done: the gain stays; detection goes on)"
             event = self._event(t, REJECTED, f"window refused: {problem}{note}", float("nan"), float("nan"),

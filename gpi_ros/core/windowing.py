@@ -190,6 +190,14 @@ class WindowedLearner(ABC):
         self._q_rate_max = 0.0
         self.probing.restart(t)
 
+    def _refit_on_every_row(self, used: int, available: int) -> bool:
+        """After a fit on the last ``used`` rows was refused for lack of excitation: fit again on every
+        row since the (re)start (up to ``LEARN_WINDOWS`` windows, ``_learn_rows``)? Yes while the
+        episode is unconfirmed (no second update has agreed with the first) and there are more rows:
+        the rows stay exact for any policy, and one window alone rarely excites what the first fit
+        needed several for (the 6-mass chain: 47 s of rows, windows of 11.7 s)."""
+        return self.learning and used < min(self._learn_rows, available)
+
     def _not_excited(self, t: float, R: np.ndarray) -> None:
         """A fit was refused because the data do not excite the basis: probe (``auto``)."""
         if self.learning:
