@@ -102,6 +102,7 @@ SETTLE = 5.0                # s of rest before the final stall floor
 GOAL_SECONDS = 60.0
 CPU_SKIP = 0.5              # s of the stepping window left out of the CPU average (start-up)
 DEFAULT_DEPTH = STREAM_QOS.depth  # the nodes' default qos.depth
+PROCESS_WORDS = {"per_node": "separate", "per_plant": "composed per plant", "one": "composed"}
 STACK_KINDS = ("plant", "controller", "composed")  # the stack's processes (not the start gate)
 
 
@@ -113,7 +114,7 @@ class Setting:
     rate_hz: float = 1000.0
     duration: float = 10.0
     pairs: int = 1
-    composed: bool = False
+    processes: str = "per_node"      # gpi_ros.launcher.PROCESS_LAYOUTS: per_node, per_plant, one
     executor: str = "events"
     reliability: str = "reliable"
     depth: int | None = None          # None: the nodes' default
@@ -127,7 +128,7 @@ class Setting:
         wake = "default" if self.wake_margin is None else f"{self.wake_margin * 1e3:g} ms"
         state = "" if self.state_depth is None else f", state depth {self.state_depth}"
         fifo = "" if self.fifo is None else f", SCHED_FIFO {self.fifo}"
-        return (f"{'composed' if self.composed else 'separate'}, {self.executor}, "
+        return (f"{PROCESS_WORDS[self.processes]}, {self.executor}, "
                 f"{self.reliability}/{self.depth or DEFAULT_DEPTH}{state}, wake {wake}{fifo}")
 
     @property
@@ -141,7 +142,7 @@ class Setting:
 
     def key(self) -> tuple:
         """The options only (not the label, rate or duration)."""
-        return (self.composed, self.executor, self.reliability, self.depth, self.wake_margin, self.state_depth,
+        return (self.processes, self.executor, self.reliability, self.depth, self.wake_margin, self.state_depth,
                 self.fifo)
 
 
@@ -189,7 +190,8 @@ def main(argv: list[str] | None = None) -> int:
         for rate in rates:
             runs.append(_run(replace(base, label=f"{rate:g} Hz", rate_hz=rate), "rates", workdir))
 
-        variants = [replace(base, label="composed", composed=True),
+        variants = [replace(base, label="composed", processes="one"),
+                    replace(base, label="composed per plant", processes="per_plant"),
                     replace(base, label="single executor", executor="single"),
                     replace(base, label="best effort, depth 1", reliability="best_effort", depth=1),
                     replace(base, label="wake_margin 0", wake_margin=0.0),
@@ -209,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
                 runs.append(_run(combined, "options", workdir, round_=r + 1))
         if args.goals:  # the configuration gpi-ros launch uses (and, with --sched-fifo, make demo)
             base = replace(base, fifo=args.sched_fifo)
-            best = {"label": "composed", "setting": asdict(replace(base, label="composed", composed=True))}
+            best = {"label": "composed", "setting": asdict(replace(base, label="composed", processes="one"))}
         else:
             best = best_setting([row for row in runs if row["table"] == "options"])
         recommended = replace(Setting(**best["setting"]), label="recommended")
@@ -263,7 +265,7 @@ def run_setting(setting: Setting, workdir: Path) -> dict:
                              setting.depth or DEFAULT_DEPTH, timeout=60.0, out_dir=run_dir,
                              paced_rounds=int(min(PACED_ROUNDS, PACED_SECONDS * setting.rate_hz)),
                              gap=1.0 / setting.rate_hz)
-    if setting.composed:  # the composed stack's own floor: two nodes of one process, no work
+    if setting.processes != "per_node":  # the composed stack's own floor: two nodes of one process, no work
         floor["one_process"] = one_process_floor(setting.rate_hz)
     stack, stats_files = make_stack(setting, run_dir)
     sampler = CpuSampler()
@@ -271,6 +273,7 @@ def run_setting(setting: Setting, workdir: Path) -> dict:
     sampler.start()
     error = None
     gate = None
+    watch = cfloor.Watch(setting.rate_hz)  # the machine's own stalls during the run (SCHED_FIFO 99 if allowed)
     try:
         if setting.gated:
             with open(run_dir / "gate.log", "w") as log:
@@ -280,7 +283,7 @@ def run_setting(setting: Setting, workdir: Path) -> dict:
                                         start_new_session=True)
         if setting.fifo is not None:  # the node processes inherit it (gpi_ros.nodes.sched); the recorder ignores it
             os.environ[SCHED_FIFO_ENV] = str(setting.fifo)
-        launch(stack, run_dir / "stack", record=False, progress=False, composed=setting.composed,
+        launch(stack, run_dir / "stack", record=False, progress=False, processes=setting.processes,
                executor_kind=setting.executor, timeout=30.0 + 3.0 * setting.duration + 4.0 * setting.pairs)
     except LaunchError as exc:
         text = str(exc)
@@ -288,6 +291,7 @@ def run_setting(setting: Setting, workdir: Path) -> dict:
     finally:
         os.environ.pop(SCHED_FIFO_ENV, None)
         sampler.stop()
+        watched = watch.result()
         if gate is not None:
             pingpong.stop(gate)
     elapsed = time.monotonic() - t0
@@ -304,6 +308,8 @@ def run_setting(setting: Setting, workdir: Path) -> dict:
         warning, error = error, None
     row = summarize(setting, stats, sampler, floor)
     row["cfloor"] = c_floor
+    row["watch"] = watched  # its "late" list: [tick, lateness] of every tick woken > half a period late
+    row["missed_in_c_stall"] = sum(cfloor.during(s.get("missed_windows", []), watched) for s in stats)
     row.update(ok=error is None and bool(stats), error=error, warning=warning, elapsed_s=elapsed,
                loadavg_before=load_before, run_dir=str(run_dir))
     return row
@@ -584,7 +590,8 @@ def combine(base: Setting, variants: list[Setting], rows: list[dict]) -> Setting
         if not variant.learner_sees_every_sample:
             continue
         if better([r for r in rows if r["label"] == variant.label], default):
-            combined = replace(combined, composed=combined.composed or variant.composed,
+            combined = replace(combined, processes=(variant.processes if variant.processes != base.processes
+                                                    else combined.processes),
                                executor=variant.executor if variant.executor != base.executor else combined.executor,
                                reliability=(variant.reliability if variant.reliability != base.reliability
                                             else combined.reliability),
@@ -727,6 +734,10 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
                 "a period late (what the machine takes from a loop that sleeps to its deadline); "
                 "*missed ÷ C sleep* = the stack's missed share over that floor (1 = the stack loses no more "
                 "than a C loop sleeping to its ticks); "
+                "*C watch* = the same sleeping C loop running *alongside* the whole run under SCHED_FIFO 99 "
+                "(nothing of the run can delay it; '(no FIFO)' when the right is missing): % of its ticks "
+                "woken more than half a period late, and how many of the run's late periods overlap such a "
+                "moment (machine stalls; the others are the stack's own); "
                 "*achieved* = samples per second of the slowest plant; *jitter* = |actual − nominal| "
                 "period between consecutive state publications (µs); *missed* = % of the periods due in the "
                 "run's wall time whose command had not arrived when the step was due (late) or that the plant "
@@ -751,13 +762,13 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
 def _table(rows: list[dict], table: str) -> list[str]:
     first = {"rates": "rate", "options": "option (round)", "goal": "configuration", "scale": "pairs"}[table]
     lines = [f"| {first} | Hz | achieved Hz | jitter p50/p99/max µs | missed % (late/skipped of due) | "
-             "C floor busy / sleep % | missed ÷ C sleep | "
+             "C floor busy / sleep % | missed ÷ C sleep | C watch: late ticks % / missed in them | "
              "latency p50/p99/max µs | every answer p50/p99/max µs | × floor | floor med/p99 µs | "
-             "paced floor med/p99 µs | CPU plant | CPU controller | CPU total | others | pressure |", "|" + "---|" * 17]
+             "paced floor med/p99 µs | CPU plant | CPU controller | CPU total | others | pressure |", "|" + "---|" * 18]
     for r in rows:
         name = r["label"] + (f" ({r['round']})" if table == "options" and r.get("round") else "")
         if not r["ok"] and not r["plants"]:
-            lines.append(f"| {name} | {r['rate_hz']:g} | failed |" + " |" * 14)
+            lines.append(f"| {name} | {r['rate_hz']:g} | failed |" + " |" * 15)
             continue
         cf = r.get("cfloor")
         c_text = cfloor.text(cf) if cf else "–"
@@ -775,11 +786,22 @@ def _table(rows: list[dict], table: str) -> list[str]:
         lines.append(
             f"| {name} | {r['rate_hz']:g} | {r['achieved_hz']:.1f} | {j['p50']:.0f}/{j['p99']:.0f}/{j['max']:.0f} | "
             f"{r['missed_pct']:.2f} ({r['late']}/{r['skipped']} of {r['due']}) | {c_text} | {c_ratio} | "
+            f"{_watch(r)} | "
             f"{lat['p50']:.0f}/{lat['p99']:.0f}/{lat['max']:.0f} | "
             f"{every['p50']:.0f}/{every['p99']:.0f}/{every['max']:.0f} | {ratio} | {f['p50']:.0f}/{f['p99']:.0f} | "
             f"{paced['p50']:.0f}/{paced['p99']:.0f}{_one_process(r['floor'])} | "
             f"{plant} | {ctrl} | {100 * r['cpu_total']:.0f} % | {r['others']:.2f} | {100 * r['pressure']:.0f} % |")
     return lines
+
+
+def _watch(row: dict) -> str:
+    """The same-run C watch cell: % of its ticks woken more than half a period late, and how many of
+    the run's late periods overlap such a tick (the rest are the stack's)."""
+    w = row.get("watch")
+    if not w or not w.get("ticks"):
+        return "–"
+    fifo = "" if w.get("fifo") else " (no FIFO)"
+    return f"{100.0 * w['late_over_threshold'] / w['ticks']:.2f}{fifo} / {row.get('missed_in_c_stall', 0)} of {row['late']}"
 
 
 def _one_process(floor: dict) -> str:
@@ -815,14 +837,20 @@ def _goals(runs: list[dict], quick: bool) -> list[str]:
         if cf:
             where += f" (C floor busy / sleep {cfloor.text(cf)} %)"
         missed = row["late"] + row["skipped"]
+        w = row.get("watch") or {}
+        watch_text = (f"; C watch alongside{'' if w.get('fifo') else ' (no FIFO)'}: "
+                      f"{100.0 * w['late_over_threshold'] / w['ticks']:.2f} % of its ticks woke > ½ period late, "
+                      f"{row.get('missed_in_c_stall', 0)} of the {row['late']} late periods overlap one") \
+            if w.get("ticks") else ""
         if zero:
-            lines.append(_goal(f"{rate}: 0 missed periods", where, f"{missed} missed ({row['missed_pct']:.2f} %)",
-                               missed == 0))
+            lines.append(_goal(f"{rate}: 0 missed periods", where,
+                               f"{missed} missed ({row['missed_pct']:.2f} %){watch_text}", missed == 0))
         else:
             one = (row.get("floor") or {}).get("one_process") or {}
             floor_text = (f"; one-process rclpy ping-pong with no work, same minute: {one['over_period_pct']:.2f} % of "
                           f"its round trips longer than a period (p99 {one['p99'] / 1e3:.2f} ms)") if one else ""
-            lines.append(_goal(f"{rate}: missed ≤ {MISSED_LIMIT:g} %", where, f"{row['missed_pct']:.2f} %{floor_text}",
+            lines.append(_goal(f"{rate}: missed ≤ {MISSED_LIMIT:g} %", where,
+                               f"{row['missed_pct']:.2f} %{floor_text}{watch_text}",
                                row["missed_pct"] <= MISSED_LIMIT))
         p99 = row["latency_us"]["p99"] / 1e3
         p99_all = (row.get("answer_latency_us") or {"p99": math.nan})["p99"] / 1e3

@@ -110,6 +110,24 @@ def _use_sched_fifo(priority: int | None) -> None:
         os.environ.pop(SCHED_FIFO_ENV, None)
 
 
+#: How each process layout of gpi_ros.launcher.launch is said in the progress line.
+PROCESS_TEXT = {"one": "nodes composed in one process", "per_plant": "one process per plant with its controllers",
+                "per_node": "one process per node"}
+
+
+def _processes(args: argparse.Namespace) -> str:
+    """The launcher's process layout from ``--separate`` / ``--per-plant`` (default: one process)."""
+    return "per_node" if args.separate else "per_plant" if args.per_plant else "one"
+
+
+def _add_process_options(parser: argparse.ArgumentParser, default: str) -> None:
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--separate", action="store_true", help=f"one process per node (default: {default})")
+    group.add_argument("--per-plant", action="store_true",
+                       help="one process per plant holding the plant and its controllers (a component container "
+                            "per structure: the pairs run on different cores)")
+
+
 def _cmd_launch(args: argparse.Namespace) -> int:
     from gpi_ros.launcher import default_run_dir, launch
 
@@ -118,7 +136,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
     run_dir = Path(args.out) if args.out else default_run_dir(stack.scenario.name)
     print(f"launching {len(stack.nodes)} nodes ({stack.layout}, {stack.clock_mode}) into {run_dir}",
           file=sys.stderr)
-    result = launch(stack, run_dir, record=not args.no_record, composed=not args.separate, executor_kind=args.executor)
+    result = launch(stack, run_dir, record=not args.no_record, processes=_processes(args), executor_kind=args.executor)
     print(f"finished in {result.wall_time:.1f} s", file=sys.stderr)
     for line in result.missed_warnings():
         print(line, file=sys.stderr)
@@ -144,9 +162,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
         shutil.rmtree(out)
     print(f"demo: {stack.scenario.name} through ROS 2 ({', '.join(stack.controllers)} side by side, "
-          f"{stack.clock_mode}, {'one process per node' if args.separate else 'nodes composed in one process'}), "
+          f"{stack.clock_mode}, {PROCESS_TEXT[_processes(args)]}), "
           f"output in {out}", file=sys.stderr)
-    result = launch(stack, out, composed=not args.separate)
+    result = launch(stack, out, processes=_processes(args))
     print(f"run finished in {result.wall_time:.1f} s wall; analysing {result.bag}", file=sys.stderr)
     summary = analyze([result.bag], out / "analysis")
     offline = summarize(stack.scenario, run_scenario(stack.scenario, names=list(stack.controllers)))
@@ -297,9 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "default: GPI_ROS_SCHED_FIFO, else normal scheduling)")
     launch.add_argument("--out", "-o", help="run directory (default runs/<scenario>-<time>)")
     launch.add_argument("--no-record", action="store_true", help="do not record a bag")
-    launch.add_argument("--separate", action="store_true",
-                        help="one process per node instead of all nodes in one process on one executor "
-                             "(the default, the fastest measured: docs/benchmarks.md)")
+    _add_process_options(launch, "all nodes in one process on one executor (the default, the fastest measured "
+                                 "for one or two pairs: docs/benchmarks.md)")
     launch.add_argument("--executor", choices=("events", "single"), help="rclpy executor of the nodes "
                         "(default: events)")
     launch.set_defaults(func=_cmd_launch)
@@ -308,8 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("scenario", nargs="?", default="config/paper.yaml", help="scenario (default config/paper.yaml)")
     demo.add_argument("--controllers", default="gpi,lqr", help="controllers side by side (default gpi,lqr)")
     demo.add_argument("--fast", action="store_true", help="lockstep instead of real time")
-    demo.add_argument("--separate", action="store_true", help="one process per node (default: all nodes in one "
-                      "process, the recorder in another)")
+    _add_process_options(demo, "all nodes in one process, the recorder in another")
     demo.add_argument("--rate", type=float, default=None, metavar="HZ",
                       help=f"control rate (default {DEMO_RATE_HZ:g} Hz in real time: the highest rate this 2-core "
                            "machine holds side by side with the recorder, README 'Real time'; --fast: the "

@@ -39,7 +39,8 @@ class LaunchError(GpiRosError):
     """A node failed to start or the run did not finish in time."""
 
 
-
+#: Where :func:`launch` puts the nodes: one process each, one per plant with its controllers, or one.
+PROCESS_LAYOUTS = ("per_node", "per_plant", "one")
 
 @dataclass
 class LaunchResult:
@@ -71,13 +72,18 @@ class LaunchResult:
 
 
 def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: bool = True,
-           timeout: float | None = None, composed: bool = False, executor_kind: str | None = None) -> LaunchResult:
+           timeout: float | None = None, processes: str = "per_node",
+           executor_kind: str | None = None) -> LaunchResult:
     """Run ``stack`` to completion; see the module docstring.
 
-    ``composed`` runs every node of the stack in one process on one executor
-    (:mod:`gpi_ros.compose`) instead of one process per node; ``executor_kind``
-    (``events``/``single``) overrides the nodes' default executor.
+    ``processes`` (:data:`PROCESS_LAYOUTS`) places the nodes: ``per_node`` one process each,
+    ``per_plant`` one process per plant namespace holding the plant and its controllers on one
+    executor (:mod:`gpi_ros.compose`; a plant and its controllers talk without leaving the
+    process's core, the pairs run on different cores), ``one`` every node in one process.
+    ``executor_kind`` (``events``/``single``) overrides the nodes' default executor.
     """
+    if processes not in PROCESS_LAYOUTS:
+        raise LaunchError(f"processes: expected one of {', '.join(PROCESS_LAYOUTS)}, got {processes!r}")
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     stats_files = {}
@@ -113,9 +119,14 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
                 raise LaunchError(f"{bag} exists already: choose another --out directory")
             group.start_node("recorder", "recorder", args=recorder_arguments(stack, bag))
         plants = []
-        if composed:
+        if processes == "one":
             manifest = write_manifest(stack, params, run_dir / "stack.yaml")
             plants.append(group.start_node("composed", "composed", args=[str(manifest)]))
+        elif processes == "per_plant":
+            for ns in stack.plants:
+                slug = ns.strip("/").replace("/", "_") or "root"
+                manifest = write_manifest(stack, params, run_dir / f"stack_{slug}.yaml", namespace=ns)
+                plants.append(group.start_node(f"composed_{slug}", "composed", args=[str(manifest)]))
         else:
             for spec in stack.nodes:  # controllers first, so the plants find them
                 if spec.executable != "plant_sim":
@@ -157,10 +168,12 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
     return LaunchResult(run_dir, bag, wall, codes, stats, stack.clock_mode)
 
 
-def write_manifest(stack: Stack, params: Path, path: Path) -> Path:
-    """The stack file of :mod:`gpi_ros.compose` (every node's executable and ``--ros-args``)."""
+def write_manifest(stack: Stack, params: Path, path: Path, namespace: str | None = None) -> Path:
+    """The stack file of :mod:`gpi_ros.compose`: each node's executable and ``--ros-args``, every
+    node of the stack or (``namespace``) the nodes of one plant namespace."""
+    nodes = [spec for spec in stack.nodes if namespace is None or spec.namespace == namespace]
     path.write_text(yaml.safe_dump({"nodes": [{"executable": spec.executable, "ros_args": spec.ros_args(params)}
-                                              for spec in stack.nodes]}))
+                                              for spec in nodes]}))
     return path
 
 

@@ -59,6 +59,7 @@ LINGER_MIN_S = 1.0  # after the last sample, before the acknowledgements are che
 SWITCH_INTERVAL = 1e-4
 #: realtime loop: at most this many commands taken from the subscription right before one step
 COMMANDS_PER_TICK = 100
+MISSED_SEQS_KEPT = 10_000  # stats_file: at most this many missed periods and late answers listed
 GRAPH_WAIT_S = 2.0  # before sample 0: how long state subscribers on the graph are waited for to match
 
 
@@ -100,6 +101,7 @@ class TimingRecorder:
         usage = resource.getrusage(resource.RUSAGE_SELF)
         pct = (lambda a, q: float(np.percentile(a, q)) if a.size else float("nan"))
         wall = float(self.publish[k - 1] - self.publish[0]) if k > 1 else float("nan")
+        late_steps = np.flatnonzero(np.isnan(self.latency[1:k])) + 1  # sample 0 has no command to find
         stats = {
             "samples": int(self.count), "missed_periods": int(missed), "overruns": int(overruns),
             "skipped_periods": int(skipped),
@@ -110,6 +112,10 @@ class TimingRecorder:
             "answered": int(answers.size),
             "answer_latency_us": {"p50": pct(answers, 50), "p99": pct(answers, 99), "max": pct(answers, 100)},
             "cpu_s": usage.ru_utime + usage.ru_stime, "wall_s": wall,
+            # for attribution (bench/realtime.py): the periods whose step found no on-time command, as
+            # [previous publish, this publish] on the monotonic clock, and the samples answered late
+            "missed_windows": [[float(self.publish[i - 1]), float(self.publish[i])] for i in late_steps[:MISSED_SEQS_KEPT]],
+            "late_answer_seqs": [int(i) for i in np.flatnonzero(self.answer > dt)[:MISSED_SEQS_KEPT]],
         }
         stats["text"] = (f"missed {stats['missed_pct']:.2f} % of the periods, "
                          f"rate {stats['achieved_rate_hz']:.1f} Hz, jitter p99 {stats['jitter_us']['p99']:.0f} us, "

@@ -63,11 +63,13 @@ class Probe:
 
 
 def lockstep_against_offline(scenario, controllers: list[str], out, timeout: float,
-                             plant_parameters: dict | None = None) -> tuple[Any, dict, dict]:
-    """Run ``controllers`` of ``scenario`` through the real nodes in lockstep (one plant each, separate
-    OS processes, recorded) and offline. Returns ``(launch result, gpi-ros analyze summary of the bag,
-    offline summary)``: the ROS run and its independent truth. ``plant_parameters`` override the
-    plant nodes' parameters (e.g. ``lockstep_timeout``)."""
+                             plant_parameters: dict | None = None,
+                             processes: str = "per_node") -> tuple[Any, dict, dict]:
+    """Run ``controllers`` of ``scenario`` through the real nodes in lockstep (one plant each,
+    recorded; one OS process per node, or the launcher's other ``processes`` layouts) and offline.
+    Returns ``(launch result, gpi-ros analyze summary of the bag, offline summary)``: the ROS run
+    and its independent truth. ``plant_parameters`` override the plant nodes' parameters (e.g.
+    ``lockstep_timeout``)."""
     from gpi_ros.analysis import analyze
     from gpi_ros.core.metrics import summarize
     from gpi_ros.core.runner import run_scenario
@@ -78,7 +80,7 @@ def lockstep_against_offline(scenario, controllers: list[str], out, timeout: flo
     for node in stack.nodes:
         if node.executable == "plant_sim":
             node.parameters.update(plant_parameters or {})
-    result = launch(stack, out / "run", record=True, progress=False, timeout=timeout)
+    result = launch(stack, out / "run", record=True, progress=False, timeout=timeout, processes=processes)
     ros = analyze([result.bag], out / "analysis")
     return result, ros, summarize(scenario, run_scenario(scenario, controllers))
 

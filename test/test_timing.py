@@ -37,3 +37,16 @@ def test_every_answer_counts_late_ones_once_and_ignores_unknown_samples():
     assert stats["answer_latency_us"]["max"] == pytest.approx(2500.0)
     assert stats["answer_latency_us"]["p50"] == pytest.approx(1350.0)
     assert math.isnan(stats["latency_us"]["p50"])  # no step found its command in time
+
+
+def test_missed_periods_and_late_answers_are_listed_for_attribution():
+    timing = TimingRecorder(capacity=5)
+    publish = [0.0, 0.001, 0.0025, 0.0035, 0.0045]
+    on_time = [math.nan, 2e-4, math.nan, math.nan, 4e-4]  # sample 0 has no command to find
+    for seq, (t, lat) in enumerate(zip(publish, on_time)):
+        timing.record(t, lat, seq)
+    timing.answered(1, 0.0013)   # 0.3 ms: on time
+    timing.answered(2, 0.0050)   # 2.5 ms after its publish: late
+    stats = timing.summary(dt=1e-3, missed=2, overruns=0)
+    assert stats["missed_windows"] == [[0.001, 0.0025], [0.0025, 0.0035]]
+    assert stats["late_answer_seqs"] == [2]
