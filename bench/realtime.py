@@ -89,7 +89,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = ROOT / "config" / "paper.yaml"
 CONTROLLER = "gpi"
 RATES = (100.0, 200.0, 500.0, 1000.0)
-SCALE_N = (1, 2, 4, 8, 16)
+SCALE_N = (1, 2, 4, 8, 16, 24, 32)
 SCALE_RATE = 100.0
 MISSED_LIMIT = 0.1          # % of periods: the scale criterion and the 1 kHz goal
 SATURATED = 0.95            # share of all cores used by the stack that stops the scale test
@@ -223,9 +223,11 @@ def main(argv: list[str] | None = None) -> int:
 
         scale_n = (1, 4) if args.quick else SCALE_N
         scale_stop = f"N = {scale_n[-1]} is the last N tried"
+        # normal scheduling: N loops and 2N nodes' threads at one SCHED_FIFO priority do not share the
+        # two cores (a thread at a priority runs until it blocks); --sched-fifo adds a comparison row
+        scale_setting = replace(recommended, fifo=None, rate_hz=SCALE_RATE, gated=True, duration=duration)
         for n in scale_n:
-            row = _run(replace(recommended, label=f"N = {n}", rate_hz=SCALE_RATE, pairs=n, gated=True,
-                               duration=duration), "scale", workdir)
+            row = _run(replace(scale_setting, label=f"N = {n}", pairs=n), "scale", workdir)
             runs.append(row)
             if not row["ok"]:
                 scale_stop = f"the run with N = {n} failed"
@@ -239,6 +241,10 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             _log(f"scale test stops: {scale_stop}")
             break
+        held_n = [r["pairs"] for r in runs if r["table"] == "scale" and r["ok"] and r["missed_pct"] <= MISSED_LIMIT]
+        if args.sched_fifo and held_n:  # the same N under SCHED_FIFO, same hour
+            runs.append(_run(replace(scale_setting, label=f"N = {held_n[-1]}, SCHED_FIFO {args.sched_fifo}",
+                                     pairs=held_n[-1], fifo=args.sched_fifo), "scale_fifo", workdir))
         if not args.quick:
             time.sleep(SETTLE)  # let the last run's processes and their load average go
             _log(f"stall floor again: {STALL_SECONDS:g} s busy loop")
@@ -695,7 +701,8 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
               ("goal", f"Goal runs: recommended configuration ({_options_of(best)}) at 1000 Hz, and separate "
                        f"processes at 200 Hz, {goal_s:g} s each"),
               ("scale", f"Scale: N plant/controller pairs at {SCALE_RATE:g} Hz, recommended configuration "
-                        f"({_options_of(best)})")]
+                        f"under normal scheduling ({_options_of({'setting': dict(best['setting'], fifo=None)})})"),
+              ("scale_fifo", "Scale, the largest N held, under SCHED_FIFO (same run, for comparison)")]
     for table, title in tables:
         rows = [r for r in runs if r["table"] == table]
         if not rows:
@@ -760,7 +767,7 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
 
 
 def _table(rows: list[dict], table: str) -> list[str]:
-    first = {"rates": "rate", "options": "option (round)", "goal": "configuration", "scale": "pairs"}[table]
+    first = {"rates": "rate", "options": "option (round)", "goal": "configuration", "scale": "pairs", "scale_fifo": "pairs"}[table]
     lines = [f"| {first} | Hz | achieved Hz | jitter p50/p99/max µs | missed % (late/skipped of due) | "
              "C floor busy / sleep % | missed ÷ C sleep | C watch: late ticks % / missed in them | "
              "latency p50/p99/max µs | every answer p50/p99/max µs | × floor | floor med/p99 µs | "

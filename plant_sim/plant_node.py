@@ -138,6 +138,8 @@ class PlantSimNode(Node):
         self.mode = declare(self, "clock_mode", "realtime", "realtime (wall-clock timer) or lockstep", read_only=True)
         if self.mode not in CLOCK_MODES:
             raise ConfigError("clock_mode", f"expected one of {CLOCK_MODES}, got {self.mode!r}")
+        # every sample says whether its first answer makes the plant step (controllers then answer once)
+        self._mode_flag = PlantState.FLAG_LOCKSTEP if self.mode == "lockstep" else 0
         self.timeout = declare(self, "lockstep_timeout", 1.0,
                                "lockstep: wall seconds to wait for the selected command before stepping without it")
         self.duration = declare(self, "duration", 0.0, "run length (s): samples k = 0 .. duration*rate_hz - 1 are "
@@ -298,7 +300,8 @@ class PlantSimNode(Node):
             self.clock_pub.publish(clock)
         now = time.time()
         data = cdr.encode_state(stamp, self.frame_id, sample.seq, measured.tolist(), sample.u_applied.tolist(),
-                                sample.controller, step_cost, sample.revision, sample.flags, cdr.split_time(now),
+                                sample.controller, step_cost, sample.revision, sample.flags | self._mode_flag,
+                                cdr.split_time(now),
                                 sample.command_latency, sample.command_on_time, sample.missed_periods)
         self.sim.mark_published(now)
         self._published_mono = time.monotonic()

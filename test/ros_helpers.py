@@ -88,3 +88,11 @@ def lockstep_against_offline(scenario, controllers: list[str], out, timeout: flo
 def decisions(summary: dict, name: str, kinds: tuple[str, ...] = ("update", "restart", "halt")) -> list[tuple]:
     """``(t, kind)`` of a controller's learner decisions in a summary (times rounded to 1 µs)."""
     return [(round(e["t"], 6), e["kind"]) for e in summary["controllers"][name]["events"] if e["kind"] in kinds]
+
+
+def wait_matched(executor, state_pub, controller, timeout: float = 10.0) -> None:
+    """Spin ``executor`` until ``state_pub`` reaches the controller and its command publisher a subscriber."""
+    deadline = time.monotonic() + timeout
+    while state_pub.get_subscription_count() < 1 or controller.command_pub.get_subscription_count() < 1:
+        assert time.monotonic() < deadline, "controller and probe did not discover each other"
+        executor.spin_once(timeout_sec=0.05)

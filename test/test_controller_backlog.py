@@ -24,6 +24,7 @@ from gpi_ros.nodes.executors import EXECUTORS, make_executor
 from gpi_ros.nodes.gpi_controller import GpiControllerNode
 from gpi_ros.nodes.lqr_controller import LqrControllerNode
 from gpi_ros_interfaces.msg import ForceCommand, PlantState
+from ros_helpers import wait_matched
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -56,10 +57,7 @@ def _run_bursts(controller, msgs, executor_kind="single"):
     executor = make_executor(executor_kind)  # the nodes' default is the EventsExecutor
     executor.add_node(controller)
     executor.add_node(helper)
-    deadline = time.monotonic() + 10.0
-    while state_pub.get_subscription_count() < 1 or controller.command_pub.get_subscription_count() < 1:
-        assert time.monotonic() < deadline, "controller and probe did not discover each other"
-        executor.spin_once(timeout_sec=0.05)
+    wait_matched(executor, state_pub, controller)
     try:
         for start in range(0, len(msgs), BURST):
             for msg in msgs[start:start + BURST]:

@@ -42,6 +42,7 @@ from gpi_ros.nodes.common import (declare_state_qos, declare_stream_qos, STATUS_
 from gpi_ros_interfaces.msg import ForceCommand, GpiStatus, PlantState
 
 FLAG_STATE_RESET = PlantState.FLAG_STATE_RESET
+FLAG_LOCKSTEP = PlantState.FLAG_LOCKSTEP
 _DEFAULTS = GpiConfig()
 LEARNER_PARAMS = {
     "T": (0.0, "window length T (s): weights re-fitted every T (paper 6.6); 0: T = n * 0.05 s (paper mode 6.6)"),
@@ -176,6 +177,8 @@ class GpiControllerNode(Node):
         self.not_received: list[tuple[int, int]] = []
         self._last_msg: cdr.StateView | None = None  # the newest sample learned from
         self.bad_messages = 0
+        self.answered_before_deciding = 0  # realtime: decision samples answered before the learner decided
+        self.corrected = 0  # ... and of them, those whose first answer was followed by a corrected one
         self.get_logger().info(f"gpi_controller {self.name!r}: {self.learner_type} learner, "
                                f"T={self.learner.config.T:g} n={self.learner.config.n}, probing "
                                f"{self.learner.config.probing.kind} ({self.learner.config.probing.when})")
@@ -205,7 +208,14 @@ class GpiControllerNode(Node):
           ``policy_fixed_at``: 29 of 30 samples and more) is answered first and learned from after
           the command is out. The command is the one the offline runner's order gives.
         - A sample that may change it (a sub-interval or window end, a state reset, the first
-          sample) is learned from first, then answered: the offline runner's order.
+          sample) from a lockstep plant (``FLAG_LOCKSTEP``: it steps on the first answer) is
+          learned from first, then answered: the offline runner's order, so lockstep equals
+          ``gpi-ros sim``. From a realtime plant it is answered at once with the current policy,
+          then learned from, and when the decision changed the command for it, the corrected
+          command follows for the same sample (counted in ``corrected``): the plant steps with
+          the newest command it holds at its tick, so a decision that ends in time drives this
+          period as offline, and one that does not costs one period of the previous policy
+          instead of a missed period (the learner still integrates the force actually applied).
         - Behind the plant (samples queued after a stall): the newest is answered at once with the
           current policy and the backlog is learned from in one batch after it
           (``observe_batch``: the same data, a fraction of the per-sample cost), so that one
@@ -222,9 +232,17 @@ class GpiControllerNode(Node):
         if len(msgs) > 1 or self._policy_fixed_at(newest):
             self._answer(newest)
             events = self._learn(msgs)
-        else:
+        elif newest.flags & FLAG_LOCKSTEP:
             events = self._learn(msgs)
             self._answer(newest)
+        else:
+            u_first = self._answer(newest)
+            self.answered_before_deciding += 1
+            events = self._learn(msgs)
+            u = self.learner.act(newest.t, newest.x)
+            if not np.array_equal(u, u_first):
+                self._publish_command(newest, u)
+                self.corrected += 1
         self._announce(events)
         self.backlog.warn(self.get_logger(), self.name, samples)
 
@@ -267,10 +285,14 @@ class GpiControllerNode(Node):
         self.received += 1
         return msg
 
-    def _answer(self, msg: cdr.StateView) -> None:
-        """The policy's command for ``msg``, eq. (14)."""
+    def _answer(self, msg: cdr.StateView) -> np.ndarray:
+        """Send the policy's command for ``msg``, eq. (14); returns it."""
         u_next = self.learner.act(msg.t, msg.x)
-        self.command_pub.publish(cdr.encode_command(msg.stamp, msg.seq, u_next.tolist(), self.name))
+        self._publish_command(msg, u_next)
+        return u_next
+
+    def _publish_command(self, msg: cdr.StateView, u: np.ndarray) -> None:
+        self.command_pub.publish(cdr.encode_command(msg.stamp, msg.seq, u.tolist(), self.name))
 
     def _learn(self, msgs: list[cdr.StateView]) -> list[tuple[cdr.StateView, LearnerEvent]]:
         """Feed consecutive samples to the learner; its events, each with the sample it came from.
@@ -341,6 +363,9 @@ class GpiControllerNode(Node):
     def destroy_node(self) -> None:
         if hasattr(self, "backlog"):  # (not when the constructor failed: its error is what the user must see)
             self.get_logger().info(self.reception())
+            if self.answered_before_deciding:
+                self.get_logger().info(f"{self.name}: {self.answered_before_deciding} decision samples of the realtime "
+                                       f"plant answered before deciding, {self.corrected} of them corrected after")
             self.backlog.report(self.get_logger(), self.name)
         super().destroy_node()
 

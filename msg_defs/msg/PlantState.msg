@@ -41,6 +41,7 @@ uint8 FLAG_STATE_RESET=2    # x was reset at this sample (x is not the continuat
 uint8 FLAG_FAILSAFE=4       # the applied force came from the fail-safe damping law
 uint8 FLAG_SATURATED=8      # the commanded force was clipped to the actuator limits
 uint8 FLAG_SWITCHED=16      # the selected controller changed at this period
+uint8 FLAG_LOCKSTEP=32      # a lockstep plant: it steps as soon as this sample is answered (answer once)
 
 # System (wall) clock at publish time, for latency measurement.
 builtin_interfaces/Time publish_stamp
