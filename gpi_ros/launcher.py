@@ -1,10 +1,11 @@
-"""``gpi-ros launch``: run a scenario through the real ROS 2 nodes, one process per node.
+"""``gpi-ros launch``: run a scenario through the real ROS 2 nodes, as separate processes.
 
 The pip-only stand-in for ``ros2 launch`` (``launch/*.launch.py`` do the same on a
 full ROS 2 install). Steps:
 
 1. write the stack's parameter file (``<run>/params.yaml``) and start the recorder
-   (optional), the controllers and the plants as separate OS processes;
+   (optional), the controllers and the plants as separate OS processes: one per node, one per
+   plant with its controllers, or one for every node (:data:`PROCESS_LAYOUTS`);
 2. schedule every scenario event on every plant through its ``inject_damage``
    service (``at_time`` = the event time, so a lockstep run is deterministic);
 3. print a progress line until every plant has published its ``duration``;
@@ -41,6 +42,7 @@ class LaunchError(GpiRosError):
 
 #: Where :func:`launch` puts the nodes: one process each, one per plant with its controllers, or one.
 PROCESS_LAYOUTS = ("per_node", "per_plant", "one")
+
 
 @dataclass
 class LaunchResult:

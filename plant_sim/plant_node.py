@@ -114,7 +114,8 @@ class TimingRecorder:
             "cpu_s": usage.ru_utime + usage.ru_stime, "wall_s": wall,
             # for attribution (bench/realtime.py): the periods whose step found no on-time command, as
             # [previous publish, this publish] on the monotonic clock, and the samples answered late
-            "missed_windows": [[float(self.publish[i - 1]), float(self.publish[i])] for i in late_steps[:MISSED_SEQS_KEPT]],
+            "missed_windows": [[float(self.publish[i - 1]), float(self.publish[i])]
+                               for i in late_steps[:MISSED_SEQS_KEPT]],
             "late_answer_seqs": [int(i) for i in np.flatnonzero(self.answer > dt)[:MISSED_SEQS_KEPT]],
         }
         stats["text"] = (f"missed {stats['missed_pct']:.2f} % of the periods, "
