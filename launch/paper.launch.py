@@ -1,4 +1,4 @@
-"""ros2 launch gpi_ros paper.launch.py [clock_mode:=realtime|lockstep] [record:=true] [layout:=composed|separate]
+"""ros2 launch gpi_ros paper.launch.py [clock_mode:=realtime|lockstep] [record:=true] [layout:=composed|per_plant|separate]
 [scenario:=FILE] [controllers:=gpi,lqr] [out:=DIR]
 
 The paper experiment on a full ROS 2 install, as `gpi-ros launch` runs it: GPI and LQR side by
@@ -11,6 +11,7 @@ plant has run its duration; exit code 1 when a plant process or the scheduling f
 
 - `layout:=composed` (default): every node in one process on one executor (executable
   `composed`, gpi_ros/compose.py), the layout that holds 1 kHz in real time (docs/benchmarks.md);
+  `per_plant`: one `composed` process per plant with its controllers (the fastest in lockstep);
   `separate`: one process per node.
 - `record:=true`: the project's recorder writes `<out>/bag` (rosbag2, MCAP); the plants count it
   among the subscribers they wait for, so a lockstep recording is complete from sample 0.
@@ -33,10 +34,12 @@ from gpi_ros.core.scenario import load_scenario
 from gpi_ros.launcher import recorder_arguments, write_manifest
 from gpi_ros.stack import build_stack
 
+LAYOUTS = ("composed", "per_plant", "separate")
 ARGUMENTS = {
     "clock_mode": ("realtime", "realtime (wall-clock, 1 kHz) or lockstep (deterministic, as fast as possible)"),
     "record": ("false", "true: record every plant's topics with the project's recorder into <out>/bag"),
-    "layout": ("composed", "composed (all nodes in one process: holds real time) or separate (a process per node)"),
+    "layout": ("composed", "composed (all nodes in one process: holds real time), per_plant (a process per plant "
+                           "with its controllers) or separate (a process per node)"),
     "scenario": ("", "scenario YAML (default: config/paper.yaml of the package)"),
     "controllers": ("gpi,lqr", "controllers of the scenario, side by side"),
     "out": ("", "run directory for params.yaml, stack.yaml and bag/ (default: runs/<scenario>-<time>)"),
@@ -54,8 +57,8 @@ def _run(context):
     share = get_package_share_directory("gpi_ros")
     scenario_file = arg["scenario"] or os.path.join(share, "config", "paper.yaml")
     record = arg["record"].lower() in ("true", "1", "yes")
-    if arg["layout"] not in ("composed", "separate"):
-        raise ValueError(f"layout: expected composed or separate, got {arg['layout']!r}")
+    if arg["layout"] not in LAYOUTS:
+        raise ValueError(f"layout: expected one of {', '.join(LAYOUTS)}, got {arg['layout']!r}")
     scenario = load_scenario(scenario_file)
     stack = build_stack(scenario, clock_mode=arg["clock_mode"], controllers=arg["controllers"].split(","),
                         extra_subscribers=1 if record else 0)
@@ -74,6 +77,12 @@ def _run(context):
     if arg["layout"] == "composed":
         plants = [Node(package="gpi_ros", executable="composed", output="screen",
                        arguments=[str(write_manifest(stack, params, run_dir / "stack.yaml"))])]
+        actions += plants
+    elif arg["layout"] == "per_plant":
+        plants = [Node(package="gpi_ros", executable="composed", output="screen",  # (a name would rename every node)
+                       arguments=[str(write_manifest(stack, params, run_dir / f"stack_{ns.strip('/')}.yaml",
+                                                     namespace=ns))])
+                  for ns in stack.plants]
         actions += plants
     else:
         plants = []
