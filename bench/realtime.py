@@ -274,12 +274,12 @@ def run_setting(setting: Setting, workdir: Path) -> dict:
     if setting.processes != "per_node":  # the composed stack's own floor: two nodes of one process, no work
         floor["one_process"] = one_process_floor(setting.rate_hz)
     stack, stats_files = make_stack(setting, run_dir)
+    watch = cfloor.Watch(setting.rate_hz)  # the machine's own stalls during the run (SCHED_FIFO 99 if allowed)
     sampler = CpuSampler()
     load_before = _loadavg()
     sampler.start()
     error = None
     gate = None
-    watch = cfloor.Watch(setting.rate_hz)  # the machine's own stalls during the run (SCHED_FIFO 99 if allowed)
     try:
         if setting.gated:
             with open(run_dir / "gate.log", "w") as log:
