@@ -26,8 +26,9 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc
 def test_a_stopped_watch_reports_the_stall_at_its_time():
     watch = cfloor.Watch(1000.0, fifo=0)
     time.sleep(0.3)
-    stopped = time.monotonic()
+    before = time.monotonic()
     os.kill(watch._proc.pid, signal.SIGSTOP)
+    after = time.monotonic()
     time.sleep(0.05)
     os.kill(watch._proc.pid, signal.SIGCONT)
     time.sleep(0.2)
@@ -35,7 +36,8 @@ def test_a_stopped_watch_reports_the_stall_at_its_time():
     assert report["mode"] == "watch" and report["fifo"] == 0 and report["ticks"] > 300
     assert report["late_max_us"] >= 40_000
     longest = max(report["late"], key=lambda item: item[1])
-    assert longest[1] >= 0.04 and abs(longest[0] - stopped) < 0.01
+    # the late tick is the first one due after the stop (ticks are 1 ms apart)
+    assert longest[1] >= 0.04 and before - 0.002 <= longest[0] <= after + 0.002
     assert report["late_over_threshold"] >= 1 and report["threshold_s"] == pytest.approx(5e-4)
 
 
