@@ -110,11 +110,6 @@ def _use_sched_fifo(priority: int | None) -> None:
         os.environ.pop(SCHED_FIFO_ENV, None)
 
 
-#: How each process layout of gpi_ros.launcher.launch is said in the progress line.
-PROCESS_TEXT = {"one": "nodes composed in one process", "per_plant": "one process per plant with its controllers",
-                "per_node": "one process per node"}
-
-
 def _processes(args: argparse.Namespace) -> str:
     """The launcher's process layout from ``--separate`` / ``--per-plant`` (default: one process)."""
     return "per_node" if args.separate else "per_plant" if args.per_plant else "one"
@@ -149,7 +144,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from gpi_ros.analysis import analyze, format_tables, missed_warnings
     from gpi_ros.core.metrics import summarize
     from gpi_ros.core.runner import run_scenario
-    from gpi_ros.launcher import launch
+    from gpi_ros.launcher import PROCESS_LAYOUTS, launch
 
     args.layout, args.namespace, args.select = "side_by_side", "/plant", None
     if args.rate is None and not args.fast:
@@ -162,7 +157,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
         shutil.rmtree(out)
     print(f"demo: {stack.scenario.name} through ROS 2 ({', '.join(stack.controllers)} side by side, "
-          f"{stack.clock_mode}, {PROCESS_TEXT[_processes(args)]}), "
+          f"{stack.clock_mode}, {PROCESS_LAYOUTS[_processes(args)]}), "
           f"output in {out}", file=sys.stderr)
     result = launch(stack, out, processes=_processes(args))
     print(f"run finished in {result.wall_time:.1f} s wall; analysing {result.bag}", file=sys.stderr)

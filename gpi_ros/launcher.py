@@ -40,8 +40,9 @@ class LaunchError(GpiRosError):
     """A node failed to start or the run did not finish in time."""
 
 
-#: Where :func:`launch` puts the nodes: one process each, one per plant with its controllers, or one.
-PROCESS_LAYOUTS = ("per_node", "per_plant", "one")
+#: Where :func:`launch` can put the nodes, each with how it is said.
+PROCESS_LAYOUTS = {"per_node": "one process per node", "per_plant": "one process per plant with its controllers",
+                   "one": "nodes composed in one process"}
 
 
 @dataclass
@@ -125,10 +126,8 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
             manifest = write_manifest(stack, params, run_dir / "stack.yaml")
             plants.append(group.start_node("composed", "composed", args=[str(manifest)]))
         elif processes == "per_plant":
-            for ns in stack.plants:
-                slug = ns.strip("/").replace("/", "_") or "root"
-                manifest = write_manifest(stack, params, run_dir / f"stack_{slug}.yaml", namespace=ns)
-                plants.append(group.start_node(f"composed_{slug}", "composed", args=[str(manifest)]))
+            for label, manifest in plant_manifests(stack, params, run_dir):
+                plants.append(group.start_node(label, "composed", args=[str(manifest)]))
         else:
             for spec in stack.nodes:  # controllers first, so the plants find them
                 if spec.executable != "plant_sim":
@@ -177,6 +176,16 @@ def write_manifest(stack: Stack, params: Path, path: Path, namespace: str | None
     path.write_text(yaml.safe_dump({"nodes": [{"executable": spec.executable, "ros_args": spec.ros_args(params)}
                                               for spec in nodes]}))
     return path
+
+
+def plant_manifests(stack: Stack, params: Path, run_dir: Path) -> list[tuple[str, Path]]:
+    """The ``per_plant`` layout: one :mod:`gpi_ros.compose` stack file per plant namespace, holding
+    the plant and its controllers; ``(process label, path)`` each (``composed_<namespace>``)."""
+    out = []
+    for ns in stack.plants:
+        slug = ns.strip("/").replace("/", "_") or "root"
+        out.append((f"composed_{slug}", write_manifest(stack, params, run_dir / f"stack_{slug}.yaml", namespace=ns)))
+    return out
 
 
 def schedule_events(executor, node, scenario: Scenario, plants: list[str], progress: bool = True,

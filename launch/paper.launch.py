@@ -31,7 +31,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from gpi_ros.core.scenario import load_scenario
-from gpi_ros.launcher import recorder_arguments, write_manifest
+from gpi_ros.launcher import plant_manifests, recorder_arguments, write_manifest
 from gpi_ros.stack import build_stack
 
 LAYOUTS = ("composed", "per_plant", "separate")
@@ -80,9 +80,7 @@ def _run(context):
         actions += plants
     elif arg["layout"] == "per_plant":
         plants = [Node(package="gpi_ros", executable="composed", output="screen",  # (a name would rename every node)
-                       arguments=[str(write_manifest(stack, params, run_dir / f"stack_{ns.strip('/')}.yaml",
-                                                     namespace=ns))])
-                  for ns in stack.plants]
+                       arguments=[str(manifest)]) for _, manifest in plant_manifests(stack, params, run_dir)]
         actions += plants
     else:
         plants = []
