@@ -5,7 +5,8 @@ Topics (relative to the node namespace)
     ``progress`` (rosgraph_msgs/Clock: simulation time, twice a second of wall time),
     ``plant_params`` (gpi_ros_interfaces/PlantParams, latched, at start and after changes),
     ``/clock`` (rosgraph_msgs/Clock, lockstep mode with ``publish_clock``);
-    subscribes ``command`` (gpi_ros_interfaces/ForceCommand, every controller publishes there).
+    subscribes ``command`` (gpi_ros_interfaces/ForceCommand, every controller publishes there)
+    and, in lockstep, ``state/recorded`` (rosgraph_msgs/Clock: a recorder's progress).
 Services
     ``inject_damage`` (InjectDamage), ``reset`` (ResetPlant), ``select_controller`` (SelectController).
 Clock modes
@@ -16,7 +17,9 @@ Clock modes
     that missed more than 1 % of its periods ends with a warning with the numbers.
     ``lockstep``: the plant steps as soon as the selected controller's command answering the
     last sample arrives, or after ``lockstep_timeout`` s of wall time (counted as missed);
-    the run is deterministic and as fast as the machine allows.
+    the run is deterministic and as fast as the machine allows, but never more than
+    ``lockstep_recorder_lead`` s of simulation time ahead of a recorder that reports on
+    ``state/recorded`` what it has written (so nothing is overwritten before it is recorded).
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ from gpi_ros.core.errors import ConfigError
 from gpi_ros.core.sensor import SensorModel
 from gpi_ros.nodes.executors import ResilientSpinner
 from gpi_ros.nodes.common import (flat_matrix, declare_stream_qos, LATCHED_QOS, accepted, declare, declare_cost, declare_plant, rejected,
-                                  spin, to_time)
+                                  spin, from_time, to_time)
 from gpi_ros.core.validation import as_vector, positive
 from gpi_ros.nodes import cdr
 from gpi_ros_interfaces.msg import ForceCommand, PlantParams, PlantState
@@ -61,6 +64,9 @@ SWITCH_INTERVAL = 1e-4
 COMMANDS_PER_TICK = 100
 MISSED_SEQS_KEPT = 10_000  # stats_file: at most this many missed periods and late answers listed
 GRAPH_WAIT_S = 2.0  # before sample 0: how long state subscribers on the graph are waited for to match
+#: lockstep: wall seconds a plant held by its recorder waits for the recorder's progress before it
+#: stops waiting for it (a recorder that hangs must not stop the run; the warning says so)
+RECORDER_STALL_S = 30.0
 
 
 class TimingRecorder:
@@ -150,6 +156,11 @@ class PlantSimNode(Node):
         self.wake_margin = declare(self, "wake_margin", 0.0003, "realtime: seconds before each tick at which "
                                    "the loop thread stops sleeping and polls the clock (a sleeping thread wakes "
                                    "late; 0 = sleep to the tick)", read_only=True)
+        self.recorder_lead = declare(self, "lockstep_recorder_lead", 0.5, "lockstep: at most this many seconds "
+                                     "of simulation time ahead of a recorder that reports what it has written on "
+                                     "state/recorded (the project's recorder does): a recording is then complete "
+                                     "however slow the recorder is; 0 = do not wait for it", read_only=True)
+        positive(self.recorder_lead, "lockstep_recorder_lead", allow_zero=True)
         self.exit_linger = declare(self, "exit_linger", 5.0, "with exit_when_done: at most this many seconds "
                                    "the node keeps serving after the last sample, until every reliable subscriber "
                                    "(a recorder) has acknowledged every state", read_only=True)
@@ -204,6 +215,14 @@ class PlantSimNode(Node):
         self.create_timer(0.5, self._on_progress)
         # raw CDR both ways (gpi_ros.nodes.cdr): no rosidl conversion per period
         self.command_sub = self.create_subscription(ForceCommand, "command", self._on_command, qos, raw=True)
+        # lockstep: the recorder's progress (simulation time of the newest state it wrote), see _behind_recorder
+        self.recorded_sub = self.create_subscription(Clock, "state/recorded", self._locked(self._on_recorded), 10) \
+            if self.mode == "lockstep" and self.recorder_lead > 0 else None
+        self._recorded_t = 0.0  # sample 0 may go out before the recorder's first report
+        self._held_since: float | None = None
+        self._recorder_waits = 0
+        self._recorder_wait_s = 0.0
+        self._recorder_abandoned = False
         self.create_service(InjectDamage, "inject_damage", self._locked(self._on_inject_damage))
         self.create_service(ResetPlant, "reset", self._locked(self._on_reset))
         self.create_service(SelectController, "select_controller", self._locked(self._on_select))
@@ -249,10 +268,49 @@ class PlantSimNode(Node):
         run_plants(executor, plants, running)
 
     def _on_lockstep_watchdog(self) -> None:
-        """Lockstep: step without the command once ``lockstep_timeout`` s have passed since the last sample."""
+        """Lockstep: step without the command once ``lockstep_timeout`` s have passed since the last sample;
+        stop waiting for a recorder that left, or that reported no progress for :data:`RECORDER_STALL_S` s."""
         with self.lock:
-            if self._started and not self._finished and time.monotonic() - self._published_mono > self.timeout:
+            if not self._started or self._finished:
+                return
+            now = time.monotonic()
+            if self._held_since is not None:
+                if self.recorded_sub.get_publisher_count() == 0:
+                    self.get_logger().warning("the recorder left while the plant waited for it: running on")
+                    return self._resume()
+                if now - self._held_since <= RECORDER_STALL_S:
+                    return
+                self._recorder_abandoned = True
+                self.get_logger().error(
+                    f"the recorder reported no progress for {RECORDER_STALL_S:g} s (last recorded state at "
+                    f"t = {self._recorded_t:.3f} s, plant at t = {self.sim.t:.3f} s): running on without waiting "
+                    "for it; its recording may lose samples (it counts them)")
+                self._resume()
+            elif now - self._published_mono > self.timeout:
                 self._step()
+
+    def _behind_recorder(self) -> bool:
+        """Lockstep: True while a recorder of ``state`` (a publisher of ``state/recorded`` is matched) has
+        written states more than ``lockstep_recorder_lead`` s of simulation time older than the last sample.
+
+        A lockstep plant runs as fast as its controllers answer, faster than one recorder can write
+        several plants' streams (one plant per process): without this its writer's history (``qos.depth``)
+        overwrites samples the recorder has not taken yet.
+        """
+        if self.recorded_sub is None or self._recorder_abandoned or self.sim.t - self._recorded_t <= self.recorder_lead:
+            return False
+        return self.recorded_sub.get_publisher_count() > 0
+
+    def _on_recorded(self, msg: Clock) -> None:
+        """The recorder's progress: step on if the plant was held for it."""
+        self._recorded_t = max(self._recorded_t, from_time(msg.clock))
+        if self._held_since is not None and not self._behind_recorder():
+            self._resume()
+
+    def _resume(self) -> None:
+        self._recorder_wait_s += time.monotonic() - self._held_since
+        self._held_since = None
+        self._step()
 
     def _ready(self) -> bool:
         """``min_subscribers`` state subscribers and ``min_controllers`` command publishers matched."""
@@ -264,9 +322,20 @@ class PlantSimNode(Node):
         return max(0, self.count_subscribers(self.state_pub.topic_name) - self.state_pub.get_subscription_count())
 
     def _step(self) -> None:
+        if self.mode == "lockstep" and self._behind_recorder():
+            if self._held_since is None:  # _on_recorded or the watchdog steps on
+                self._held_since = time.monotonic()
+                self._recorder_waits += 1
+            return
         if self.duration > 0 and self.sim.seq + 1 >= round(self.duration * self.sim.rate_hz):
             self._finished = True
             stats = self.timing.summary(self.sim.dt, self.sim.missed_periods, self.overruns, self.skipped)
+            if self.recorded_sub is not None:
+                stats["recorder_waits"] = self._recorder_waits
+                stats["recorder_wait_s"] = round(self._recorder_wait_s, 3)
+                if self._recorder_waits:
+                    stats["text"] += (f"; held {self._recorder_waits} times for the recorder "
+                                      f"({self._recorder_wait_s:.1f} s)")
             self.get_logger().info(f"duration {self.duration:g} s reached: {self.sim.seq + 1} samples published, "
                                    f"{self.sim.missed_periods} missed periods; {stats['text']}")
             if self.mode == "realtime" and stats["missed_pct"] > MISSED_WARNING_PCT:

@@ -25,6 +25,12 @@ topic is recording from its publishers (or after ``--gate-timeout``, default
 ``min_subscribers`` counting the recorder waits for that subscription to its
 ``state``, so its first commands and learner status are recorded too.
 
+Progress: for every recorded ``gpi_ros_interfaces/msg/PlantState`` stream ``X`` the recorder
+publishes ``X/recorded`` (rosgraph_msgs/Clock: the stamp of the newest state it wrote) every 32
+states and at least every 0.1 s of their simulation time. A lockstep plant stays at most
+``lockstep_recorder_lead`` s of simulation time ahead of it, so a lockstep recording is complete
+however many plants run in parallel processes (one recorder cannot write five 1.5 kHz streams).
+
 Executor: ``--executor events`` (default, as the other nodes; env
 ``GPI_ROS_EXECUTOR``) is rclpy's EventsExecutor, ~40 % less CPU per message; its
 callbacks get no message info, so the log time is the callback's wall clock.
@@ -47,6 +53,7 @@ import importlib
 import json
 import math
 import os
+import struct
 import sys
 import time
 from pathlib import Path
@@ -60,6 +67,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.utilities import remove_ros_args
+from rosgraph_msgs.msg import Clock
 
 from gpi_ros.nodes.executors import EXECUTORS, make_executor
 from gpi_ros.signals import stop_request
@@ -70,6 +78,12 @@ from gpi_ros.process import local_ros_defaults
 STATE_TYPE = "gpi_ros_interfaces/msg/PlantState"
 #: Topics ``--all`` leaves out unless they are named explicitly.
 EXCLUDED_TOPICS = ("/rosout", "/parameter_events")
+#: Progress of a recorded state stream ``X``: ``X/recorded`` (rosgraph_msgs/Clock, the stamp of the
+#: newest state written), every :data:`PROGRESS_EVERY` states and at least every
+#: :data:`PROGRESS_SIM_S` s of their simulation time. A lockstep plant waits for it (``lockstep_recorder_lead``).
+PROGRESS_SUFFIX = "/recorded"
+PROGRESS_EVERY = 32
+PROGRESS_SIM_S = 0.1
 #: Default subscription depth: ten seconds of a 1 kHz stream (a stalled recorder catches up losslessly).
 DEFAULT_DEPTH = 10000
 def subscription_qos(publishers: Sequence[TopicEndpointInfo], depth: int = DEFAULT_DEPTH) -> QoSProfile:
@@ -122,6 +136,7 @@ class RecorderNode(Node):
         self._ready_polls = 0
         self._taken = 0
         self._last_seq: dict[str, int] = {}
+        self._progress: dict[str, list] = {}  # state topic -> [publisher, states since, stamp sent, newest stamp]
         self._cutoff_ns = 2**63 - 1  # no cut-off until a stop is requested
         self.gate_timeout = gate_timeout
         self._gate_deadline = time.monotonic() + gate_timeout
@@ -129,7 +144,8 @@ class RecorderNode(Node):
         self.poll_graph()
 
     def poll_graph(self) -> None:
-        """Subscribe to every selected topic that is now in the graph (gates last)."""
+        """Subscribe to every selected topic that is now in the graph (gates last); report progress."""
+        self.report_progress()
         graph = self.get_topic_names_and_types()
         for topic, types in graph:
             if topic in self._skipped or not self._selected(topic):
@@ -218,9 +234,11 @@ class RecorderNode(Node):
         msgtype, msg_cls = self._types[topic]
         handler = self._on_message if self.message_info else self._on_message_now
         callback = functools.partial(handler, self.writer.connection(topic))
-        if msgtype == STATE_TYPE:  # the plant's numbered stream: every gap is counted
+        if msgtype == STATE_TYPE:  # the plant's numbered stream: every gap is counted, progress reported
             state_handler = self._on_state_info if self.message_info else self._on_state
             callback = functools.partial(state_handler, callback, topic)
+            if topic not in self._progress:
+                self._progress[topic] = [self.create_publisher(Clock, topic + PROGRESS_SUFFIX, 10), 0, None, None]
         events = SubscriptionEventCallbacks(message_lost=functools.partial(self._on_lost, topic))
         self.subscriptions_by_topic[topic] = self.create_subscription(msg_cls, topic, callback, qos, raw=True,
                                                                       event_callbacks=events)
@@ -260,6 +278,28 @@ class RecorderNode(Node):
                                       throttle_duration_sec=1.0)
         if last is None or seq > last:
             self._last_seq[topic] = seq
+        progress = self._progress[topic]
+        little = data[1] & 1
+        progress[3] = struct.unpack_from("<iI" if little else ">iI", data, 4)
+        progress[1] += 1
+        if progress[1] >= PROGRESS_EVERY or progress[2] is None or \
+                (progress[3][0] - progress[2][0]) + (progress[3][1] - progress[2][1]) * 1e-9 >= PROGRESS_SIM_S:
+            self._report(progress)
+
+    @staticmethod
+    def _report(progress: list) -> None:
+        """Publish ``X/recorded``: the stamp of the newest state of ``X`` written."""
+        publisher, _, _, stamp = progress
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = stamp
+        publisher.publish(msg)
+        progress[1], progress[2] = 0, stamp
+
+    def report_progress(self) -> None:
+        """Report every state stream with states written since its last report (the graph poll's timer)."""
+        for progress in self._progress.values():
+            if progress[1]:
+                self._report(progress)
 
     def _on_lost(self, topic: str, info) -> None:
         """DDS reports messages of ``topic`` lost before they reached the recorder."""
