@@ -14,7 +14,7 @@ from gpi_ros.core.errors import ConfigError, GpiRosError
 
 #: Real-time rate of ``gpi-ros demo`` (Hz): GPI and LQR side by side with the recorder hold it on
 #: this 2-core machine (README "Real time on this machine"); the plant's fastest mode is ~0.9 Hz.
-DEMO_RATE_HZ = 200.0
+DEMO_RATE_HZ = 100.0
 #: SCHED_FIFO priority of the demo's node processes (0: off): on a machine shared with other work
 #: the stack then runs ahead of it (docs/benchmarks.md: 3.1 % instead of 47 % missed at 1 kHz
 #: under the same load). The recorder keeps normal scheduling.
@@ -322,9 +322,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--fast", action="store_true", help="lockstep instead of real time")
     _add_process_options(demo, "all nodes in one process, the recorder in another")
     demo.add_argument("--rate", type=float, default=None, metavar="HZ",
-                      help=f"control rate (default {DEMO_RATE_HZ:g} Hz in real time: the highest rate this 2-core "
-                           "machine holds side by side with the recorder, README 'Real time'; --fast: the "
-                           "scenario's)")
+                      help=f"control rate (default {DEMO_RATE_HZ:g} Hz in real time: the rate this 2-core machine "
+                           "holds with margin side by side with the recorder (ros2_control's default), README "
+                           "'Real time'; --fast: the scenario's)")
     demo.add_argument("--sched-fifo", type=int, default=DEMO_SCHED_FIFO, metavar="PRIO",
                       help=f"real time: the node processes run under SCHED_FIFO at PRIO (default {DEMO_SCHED_FIFO}; "
                            "0: normal scheduling; refused without root or CAP_SYS_NICE, with a warning)")

@@ -1,8 +1,9 @@
 """The paper experiment through the real nodes in lockstep equals the offline simulation.
 
-One run for the module (about a minute): `gpi-ros launch config/paper.yaml --fast` with the
-robust GPI, the LQR and the off-policy learner side by side (one plant each, separate OS
-processes over DDS), recorded by the recorder, analysed by `gpi-ros analyze`. Independent
+One run for the module (about a minute): `gpi-ros launch config/paper.yaml --fast --per-plant`
+with the robust GPI, the LQR and the off-policy learner side by side (one plant each, each plant and
+its controller in a process of their own, talking over DDS as separate processes do), recorded by
+the recorder, analysed by `gpi-ros analyze`. (test_ros_lockstep_chain.py runs one process per node.) Independent
 truth: `gpi-ros sim` on the same scenario (the vectorized offline runner).
 """
 
@@ -26,8 +27,13 @@ DECISIONS = ("update", "restart", "halt")
 def run(tmp_path_factory):
     scenario = load_scenario(ROOT / "config" / "paper.yaml")
     result, ros, offline = lockstep_against_offline(scenario, CONTROLLERS, tmp_path_factory.mktemp("paper_lockstep"),
-                                                    600.0)
+                                                    600.0, processes="per_plant")
     return scenario, result, ros, offline
+
+
+def test_each_plant_ran_in_one_process_with_its_controller(run):
+    _, result, _, _ = run
+    assert set(result.exit_codes) == {"recorder"} | {f"composed_{name}" for name in CONTROLLERS}
 
 
 def test_every_state_sample_is_recorded_once(run):
