@@ -133,7 +133,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
           file=sys.stderr)
     result = launch(stack, run_dir, record=not args.no_record, processes=_processes(args), executor_kind=args.executor)
     print(f"finished in {result.wall_time:.1f} s", file=sys.stderr)
-    for line in result.missed_warnings():
+    for line in result.missed_warnings() + result.recording_warnings():
         print(line, file=sys.stderr)
     if result.bag is not None:
         print(f"recording: {result.bag}")
@@ -170,7 +170,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(f"\nthe same scenario offline (gpi-ros sim {args.scenario}{'' if args.rate is None else f' --rate {args.rate:g}'}"
           f", {rate}, no ROS):\n")
     print(comparison_table(summary, offline))
-    warnings = missed_warnings(summary)
+    warnings = missed_warnings(summary) + result.recording_warnings()
     for line in warnings:
         print(line, file=sys.stderr)
     print(f"\nfigures and summary.md in {out / 'analysis'}")

@@ -56,6 +56,24 @@ class LaunchResult:
     exit_codes: dict[str, int]
     plant_stats: dict[str, dict] = field(default_factory=dict)
     clock_mode: str = "realtime"
+    #: states of each plant namespace in the bag (None: no bag; a string: why it could not be read)
+    recorded_states: dict[str, int] | str | None = None
+
+    def recording_warnings(self) -> list[str]:
+        """One line per plant whose bag holds fewer states than the plant published (a recorder that fell
+        behind, stopped early or was killed loses the newest ones: no later sample shows a gap)."""
+        if self.recorded_states is None:
+            return []
+        if isinstance(self.recorded_states, str):
+            return [f"WARNING: the bag {self.bag} could not be read: {self.recorded_states}"]
+        lines = []
+        for ns, stats in self.plant_stats.items():
+            published, recorded = stats["samples"], self.recorded_states.get(ns, 0)
+            if recorded < published:
+                lines.append(f"WARNING: the bag holds {recorded} of the {published} states plant {ns} published "
+                             f"({published - recorded} lost: the recorder fell behind or stopped early; "
+                             f"{self.run_dir / 'logs' / 'recorder.log'})")
+        return lines
 
     def missed_warnings(self, limit: float = MISSED_WARNING_PCT) -> list[str]:
         """One line per realtime plant that missed more than ``limit`` % of its periods, with the numbers."""
@@ -166,7 +184,20 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
     if failed:
         raise LaunchError(f"nodes exited with errors {failed}\n{group.logs()[-6000:]}")
     stats = {ns: json.loads(path.read_text()) for ns, path in stats_files.items() if path.is_file()}
-    return LaunchResult(run_dir, bag, wall, codes, stats, stack.clock_mode)
+    return LaunchResult(run_dir, bag, wall, codes, stats, stack.clock_mode, _recorded_states(bag, stack.plants))
+
+
+def _recorded_states(bag: Path | None, plants: list[str]) -> dict[str, int] | str | None:
+    """States per plant namespace in ``bag`` (its ``<ns>/state`` count), or why it cannot be read."""
+    if bag is None:
+        return None
+    from gpi_ros.bag import BagError, bag_info  # (rosbags: only when there is a bag to read)
+
+    try:
+        counts = bag_info(bag).counts
+    except BagError as exc:
+        return str(exc)
+    return {ns: counts.get(f"{ns.rstrip('/')}/state", 0) for ns in plants}
 
 
 def write_manifest(stack: Stack, params: Path, path: Path, namespace: str | None = None) -> Path:
