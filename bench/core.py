@@ -36,7 +36,8 @@ Every measurement uses the scenarios of ``config/paper.yaml`` and
 5. ``suite update``: a real window-end update at n = 12, the first of the suite's 6-mass chain
    (config/suite/chain6_two_damages.yaml, the defaults: while the episode is unconfirmed the fit
    reads up to 4 windows of rows), with its floor measured in the same run: one
-   ``numpy.linalg.lstsq`` of the shape the update solves (and of one window's). An update is
+   ``numpy.linalg.lstsq`` of the shape the update solves (and of one window's), and one solve of
+   the learners' own :func:`gpi_ros.core.least_squares.least_squares` (QR) of it. An update is
    ``sweeps`` (gpi) or ``iterations`` (offpolicy) such solves plus building their rows.
 
 Nothing here is a test: the script only prints numbers and PASS/FAIL against the
@@ -68,6 +69,7 @@ import scipy
 from machine import cpu_model  # noqa: E402  (bench/machine.py)
 from gpi_ros.core.controllers import Controller
 from gpi_ros.core.runner import Trajectory, simulate
+from gpi_ros.core.least_squares import least_squares
 from gpi_ros.core.scenario import Scenario, build_controller, load_scenario, parse_scenario
 from plant_sim.simulator import PlantSimulator
 
@@ -301,16 +303,18 @@ def bench_suite_update(calls: int) -> list[Row]:
                         n=len(times), target=SCALE_TARGET_S))
         for shape in ((learner._learn_rows, unknowns), (learner.config.n, unknowns)):
             A, b = rng.standard_normal(shape), rng.standard_normal(shape[0])
-            floor = []
-            for i in range(calls * 3 + 1):
-                start = time.perf_counter()
-                np.linalg.lstsq(A, b, rcond=None)
-                if i:
-                    floor.append(time.perf_counter() - start)
-            rows.append(Row(group="suite update", what=f"floor: one numpy.linalg.lstsq {shape[0]} x {shape[1]}",
-                            config="chain6_two_damages: n = 12, L = 78", controller=name,
-                            median=statistics.median(floor), min=min(floor), mean=statistics.fmean(floor),
-                            p99=float(np.percentile(floor, 99)), max=max(floor), n=len(floor)))
+            for label, solve in (("numpy.linalg.lstsq", lambda: np.linalg.lstsq(A, b, rcond=None)),
+                                 ("least_squares (the learners' QR solve)", lambda: least_squares(A, b))):
+                floor = []
+                for i in range(calls * 3 + 1):
+                    start = time.perf_counter()
+                    solve()
+                    if i:
+                        floor.append(time.perf_counter() - start)
+                rows.append(Row(group="suite update", what=f"floor: one {label} {shape[0]} x {shape[1]}",
+                                config="chain6_two_damages: n = 12, L = 78", controller=name,
+                                median=statistics.median(floor), min=min(floor), mean=statistics.fmean(floor),
+                                p99=float(np.percentile(floor, 99)), max=max(floor), n=len(floor)))
     return rows
 
 

@@ -86,6 +86,7 @@ from scipy.linalg import lapack
 from .basis import Basis, QuadraticBasis
 from .errors import ConfigError
 from .events import HALT, REJECTED, RESTART, UPDATE, LearnerEvent
+from .least_squares import least_squares
 from .probing import ProbingConfig
 from .validation import as_matrix, as_vector, check_pd, check_psd, choice, integer, positive
 from .detection import ChangeDetector
@@ -107,7 +108,6 @@ def default_subintervals(unknowns: int) -> int:
 _TINY = float(np.finfo(float).tiny)
 _NOT_EXCITED = " (not enough excitation)"
 _IMPLAUSIBLE = "implausible"
-_EPS = float(np.finfo(float).eps)
 
 
 def _norm(a: np.ndarray) -> float:
@@ -724,33 +724,6 @@ class GpiLearner(WindowedLearner):
         if reset_weights:
             return self._restart(t, reason, float("nan"), float("nan"), float("nan"))
         return self._event(t, REJECTED, reason, float("nan"), float("nan"), float("nan"))
-
-
-def least_squares(Phi: np.ndarray, Psi: np.ndarray) -> tuple[np.ndarray, float, int]:
-    """``W = Φ̂⁺Ψ̂`` (eq. 27) from one SVD, with ``cond(Φ̂)`` and the numerical rank.
-
-    Singular values below ``max(shape) · eps · s_max`` (numpy.linalg.pinv's cutoff) are
-    treated as zero, as the pseudoinverse does. One LAPACK ``dgelss`` call (SVD least
-    squares) gives all three: 16-18 µs for the paper's 30 x 10 system, against 32 µs
-    for ``numpy.linalg.svd`` alone.
-
-    Raises
-    ------
-    numpy.linalg.LinAlgError
-        If LAPACK fails: the SVD does not converge (e.g. a NaN in the data) or an argument is
-        illegal (e.g. no rows). Callers check the data are finite first (an infinity gives
-        NaN weights, not an error).
-    """
-    rows, L = Phi.shape
-    rhs = np.zeros(max(rows, L))  # dgelss returns the solution in the first L entries
-    rhs[:rows] = Psi
-    _, solution, svals, rank, _, info = lapack.dgelss(Phi, rhs, cond=max(rows, L) * _EPS)
-    if info != 0:
-        what = "SVD did not converge" if info > 0 else f"illegal argument {-info}"
-        raise np.linalg.LinAlgError(f"least squares: {what} (LAPACK dgelss info = {info})")
-    smallest = svals[min(rows, L) - 1]
-    cond = float(svals[0] / smallest) if smallest > 0 else float("inf")
-    return solution[:L].copy(), cond, int(rank)
 
 
 def weights_from_gain(basis: QuadraticBasis, B: np.ndarray, R: np.ndarray, K0: np.ndarray) -> np.ndarray:

@@ -35,6 +35,7 @@ from .detection import ChangeDetector
 from .errors import ConfigError
 from .events import REJECTED, RESTART, UPDATE, LearnerEvent
 from .gpi import SUBINTERVAL
+from .least_squares import least_squares
 from .probing import ProbingConfig
 from .validation import as_matrix, check_pd, check_psd, integer, positive
 from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
@@ -346,8 +347,7 @@ class OffPolicyLearner(WindowedLearner):
             if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
                 problem = "non-finite data"
                 break
-            z, _, rank, svals = np.linalg.lstsq(A, b, rcond=None)
-            cond = float(svals[0] / svals[-1]) if svals[-1] > 0 else float("inf")
+            z, cond, rank = least_squares(A, b)
             if rank < A.shape[1] or cond > self.config.cond_max:
                 problem = f"rank condition not met: cond = {cond:.3g} > cond_max = {self.config.cond_max:g}"
                 excitation = i == 0
