@@ -284,7 +284,7 @@ class PlantSimNode(Node):
                 self.get_logger().error(
                     f"the recorder reported no progress for {RECORDER_STALL_S:g} s (last recorded state at "
                     f"t = {self._recorded_t:.3f} s, plant at t = {self.sim.t:.3f} s): running on without waiting "
-                    "for it; its recording may lose samples (it counts them)")
+                    "for it; its recording may lose samples (gpi-ros launch compares the bag with what was published)")
                 self._resume()
             elif now - self._published_mono > self.timeout:
                 self._step()
@@ -295,7 +295,8 @@ class PlantSimNode(Node):
 
         A lockstep plant runs as fast as its controllers answer, faster than one recorder can write
         several plants' streams (one plant per process): without this its writer's history (``qos.depth``)
-        overwrites samples the recorder has not taken yet.
+        overwrites samples the recorder has not taken yet. With several recorders the plant follows the
+        most advanced report (the reports carry no recorder identity).
         """
         if self.recorded_sub is None or self._recorder_abandoned or self.sim.t - self._recorded_t <= self.recorder_lead:
             return False
