@@ -6,7 +6,8 @@ Topics (relative to the node namespace)
     ``plant_params`` (gpi_ros_interfaces/PlantParams, latched, at start and after changes),
     ``/clock`` (rosgraph_msgs/Clock, lockstep mode with ``publish_clock``);
     subscribes ``command`` (gpi_ros_interfaces/ForceCommand, every controller publishes there)
-    and, in lockstep, ``state/recorded`` (rosgraph_msgs/Clock: a recorder's progress).
+    and, in lockstep, ``state/recorded`` (rosgraph_msgs/Clock: a recorder's progress; the resolved
+    state topic + ``/recorded``, so a remapped ``state`` keeps its pacing).
 Services
     ``inject_damage`` (InjectDamage), ``reset`` (ResetPlant), ``select_controller`` (SelectController).
 Clock modes
@@ -44,8 +45,8 @@ from rosgraph_msgs.msg import Clock
 from gpi_ros.core.errors import ConfigError
 from gpi_ros.core.sensor import SensorModel
 from gpi_ros.nodes.executors import ResilientSpinner
-from gpi_ros.nodes.common import (flat_matrix, declare_stream_qos, LATCHED_QOS, accepted, declare, declare_cost, declare_plant, rejected,
-                                  spin, from_time, to_time)
+from gpi_ros.nodes.common import (flat_matrix, declare_stream_qos, LATCHED_QOS, RECORDED_EVERY, RECORDED_SUFFIX, accepted,
+                                  declare, declare_cost, declare_plant, rejected, spin, from_time, to_time)
 from gpi_ros.core.validation import as_vector, positive
 from gpi_ros.nodes import cdr
 from gpi_ros_interfaces.msg import ForceCommand, PlantParams, PlantState
@@ -216,9 +217,17 @@ class PlantSimNode(Node):
         # raw CDR both ways (gpi_ros.nodes.cdr): no rosidl conversion per period
         self.command_sub = self.create_subscription(ForceCommand, "command", self._on_command, qos, raw=True)
         # lockstep: the recorder's progress (simulation time of the newest state it wrote), see _behind_recorder
-        self.recorded_sub = self.create_subscription(Clock, "state/recorded", self._locked(self._on_recorded), 10) \
+        self.recorded_sub = self.create_subscription(Clock, self.state_pub.topic_name + RECORDED_SUFFIX,
+                                                     self._locked(self._on_recorded), 10) \
             if self.mode == "lockstep" and self.recorder_lead > 0 else None
+        if self.recorded_sub is not None and self.recorder_lead * rate + 2 * RECORDED_EVERY > qos.depth:
+            self.get_logger().warning(
+                f"lockstep_recorder_lead {self.recorder_lead:g} s is {self.recorder_lead * rate:.0f} samples at "
+                f"{rate:g} Hz, close to qos.depth = {qos.depth}: a recorder behind by the lead may still lose "
+                "samples (lead * rate_hz + 64 must stay below qos.depth and the recorder's --depth)")
         self._recorded_t = 0.0  # sample 0 may go out before the recorder's first report
+        self._reported_mono = 0.0
+        self._held: Sample | None = None  # lockstep: the next sample, stepped to, waiting for the recorder
         self._held_since: float | None = None
         self._recorder_waits = 0
         self._recorder_wait_s = 0.0
@@ -274,11 +283,11 @@ class PlantSimNode(Node):
             if not self._started or self._finished:
                 return
             now = time.monotonic()
-            if self._held_since is not None:
+            if self._held is not None:
                 if self.recorded_sub.get_publisher_count() == 0:
                     self.get_logger().warning("the recorder left while the plant waited for it: running on")
                     return self._resume()
-                if now - self._held_since <= RECORDER_STALL_S:
+                if now - max(self._held_since, self._reported_mono) <= RECORDER_STALL_S:
                     return
                 self._recorder_abandoned = True
                 self.get_logger().error(
@@ -289,29 +298,34 @@ class PlantSimNode(Node):
             elif now - self._published_mono > self.timeout:
                 self._step()
 
-    def _behind_recorder(self) -> bool:
+    def _behind_recorder(self, t: float) -> bool:
         """Lockstep: True while a recorder of ``state`` (a publisher of ``state/recorded`` is matched) has
-        written states more than ``lockstep_recorder_lead`` s of simulation time older than the last sample.
+        written states more than ``lockstep_recorder_lead`` s of simulation time older than the sample at
+        ``t`` about to be published (the plant has stepped to it with the command that was due: only
+        its publication waits, so the run does not depend on the recorder's speed).
 
         A lockstep plant runs as fast as its controllers answer, faster than one recorder can write
         several plants' streams (one plant per process): without this its writer's history (``qos.depth``)
         overwrites samples the recorder has not taken yet. With several recorders the plant follows the
         most advanced report (the reports carry no recorder identity).
         """
-        if self.recorded_sub is None or self._recorder_abandoned or self.sim.t - self._recorded_t <= self.recorder_lead:
+        if self.recorded_sub is None or self._recorder_abandoned or t - self._recorded_t <= self.recorder_lead:
             return False
         return self.recorded_sub.get_publisher_count() > 0
 
     def _on_recorded(self, msg: Clock) -> None:
-        """The recorder's progress: step on if the plant was held for it."""
+        """The recorder's progress: publish the held sample once it is within the lead."""
         self._recorded_t = max(self._recorded_t, from_time(msg.clock))
-        if self._held_since is not None and not self._behind_recorder():
+        self._reported_mono = time.monotonic()
+        if self._held is not None and not self._behind_recorder(self._held.t):
             self._resume()
 
     def _resume(self) -> None:
+        """Publish the held sample (a dropped one: the next period follows at once, as in :meth:`_step`)."""
         self._recorder_wait_s += time.monotonic() - self._held_since
-        self._held_since = None
-        self._step()
+        sample, self._held, self._held_since = self._held, None, None
+        if not self._publish(sample):
+            self._step()
 
     def _ready(self) -> bool:
         """``min_subscribers`` state subscribers and ``min_controllers`` command publishers matched."""
@@ -323,10 +337,7 @@ class PlantSimNode(Node):
         return max(0, self.count_subscribers(self.state_pub.topic_name) - self.state_pub.get_subscription_count())
 
     def _step(self) -> None:
-        if self.mode == "lockstep" and self._behind_recorder():
-            if self._held_since is None:  # _on_recorded or the watchdog steps on
-                self._held_since = time.monotonic()
-                self._recorder_waits += 1
+        if self._held is not None:  # stepped already; its sample waits for the recorder (_resume publishes it)
             return
         if self.duration > 0 and self.sim.seq + 1 >= round(self.duration * self.sim.rate_hz):
             self._finished = True
@@ -349,6 +360,10 @@ class PlantSimNode(Node):
             sample, changed = self.sim.step(time.time())
             if changed:
                 self._publish_params(sample.t)
+            if self.mode == "lockstep" and self._behind_recorder(sample.t):
+                self._held, self._held_since = sample, time.monotonic()  # _on_recorded or the watchdog go on
+                self._recorder_waits += 1
+                return
             if self._publish(sample) or self.mode != "lockstep":
                 return
             # lockstep: a dropped sample gets no answer, so the next period follows at once

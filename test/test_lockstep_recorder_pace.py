@@ -8,9 +8,10 @@ newest state it wrote on ``state/recorded``; the plant waits for it.
 1. Against a probe that plays the recorder: the published states stop within one period of
    ``recorded + lead``, move on when the report moves, and the plant runs to its end once
    the "recorder" is gone.
-2. The real recorder frozen (SIGSTOP) for 3 s with histories of 1 000 samples on both sides
-   (without the pacing a 1.5 kHz lockstep plant overwrites ~3 500 of them): every state and
-   every command is in the bag, nothing counted lost, and the plant says it was held.
+2. The real recorder frozen (SIGSTOP) until the plant stands still (its ``progress`` topic),
+   then one second more, with histories of 1 000 samples on both sides (without the pacing
+   the plant runs on and overwrites thousands of them: 2 665 states lost when measured): every
+   state and every command is in the bag, nothing counted lost, and the plant says it was held.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ def test_plant_waits_for_the_reported_progress_and_runs_on_without_a_recorder(tm
         plant = group.start_node("plant", "plant_sim", _plant(ns, duration, "-p", "min_subscribers:=2"))
         # the plant starts once the probe's state subscription is matched: match its progress first
         probe.spin_until(lambda: recorded.get_subscription_count() >= 1, 60.0, what="the plant's state/recorded")
+        probe.spin_for(1.0)  # (the plant's side of the match follows within discovery's round trip)
         states = probe.subscribe(PlantState, f"{ns}/state")
 
         def newest() -> float:
@@ -87,6 +89,8 @@ def test_frozen_recorder_loses_nothing(tmp_path):
     n = int(duration * RATE)
     bag = tmp_path / "bag"
     group = ProcessGroup(tmp_path / "logs")
+    probe = Probe("pace_rec_probe")
+    progress = probe.subscribe(Clock, f"{ns}/progress", 10)  # the plant's simulation time, twice a second
     try:
         rec = group.start_node("recorder", "recorder", args=[f"{ns}/command", "--gate", f"{ns}/state",
                                                              "--depth", "1000", "-o", str(bag)])
@@ -96,8 +100,11 @@ def test_frozen_recorder_loses_nothing(tmp_path):
         group.wait(lambda: "sample 0 published" in plant.log(), 60.0, what="the plant to start")
         time.sleep(0.5)
         os.kill(rec.pid, signal.SIGSTOP)
-        try:
-            time.sleep(3.0)
+        try:  # frozen until the plant stands still (held), or it ran on 3 s of simulation time (not held)
+            progress.clear()
+            probe.spin_until(lambda: _stands_still(progress) or _ran_on(progress, 3.0), 60.0,
+                             what="the plant to stop or run on while the recorder is frozen")
+            probe.spin_for(1.0)
         finally:
             os.kill(rec.pid, signal.SIGCONT)
         group.wait(lambda: not plant.running(), 90.0, what="the plant to finish")
@@ -105,10 +112,26 @@ def test_frozen_recorder_loses_nothing(tmp_path):
         assert _stop_recorder(rec) == 0, rec.log()
     finally:
         group.stop()
+        probe.close()
     log = rec.log()
     counts = _printed_counts(log)
     assert "lost:" not in log, log
     assert counts[f"{ns}/state"] == n and counts[f"{ns}/command"] == n, counts
     assert [m.msg.seq for m in read_bag(bag, [f"{ns}/state"])] == list(range(n))
     held = re.search(r"held (\d+) times for the recorder \(([\d.]+) s\)", plant.log())
-    assert held and float(held.group(2)) >= 2.0, plant.log()  # it waited out most of the freeze
+    assert held and float(held.group(2)) >= 1.0, plant.log()  # it stood still for the freeze's last second
+
+
+def _times(progress: list) -> list[float]:
+    return [from_time(m.clock) for m in progress]
+
+
+def _stands_still(progress: list) -> bool:
+    """Three progress reports in a row (a second of wall time) at the same simulation time."""
+    t = _times(progress)
+    return len(t) >= 3 and t[-1] == t[-2] == t[-3]
+
+
+def _ran_on(progress: list, seconds: float) -> bool:
+    t = _times(progress)
+    return len(t) >= 2 and t[-1] - t[0] >= seconds

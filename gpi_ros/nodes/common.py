@@ -38,6 +38,10 @@ from plant_sim.models import Plant
 STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 #: Latched topics (plant_params): late joiners get the last message.
+#: A recorder's progress on a state stream ``X``: ``X/recorded`` (rosgraph_msgs/Clock, the stamp of the
+#: newest state written), every RECORDED_EVERY states; a lockstep plant waits for it.
+RECORDED_SUFFIX = "/recorded"
+RECORDED_EVERY = 32
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Diagnostics (gpi_status): reliable, a short history.

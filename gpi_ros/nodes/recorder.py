@@ -69,6 +69,7 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
+from gpi_ros.nodes.common import RECORDED_EVERY, RECORDED_SUFFIX
 from gpi_ros.nodes.executors import EXECUTORS, make_executor
 from gpi_ros.signals import stop_request
 from gpi_ros.bag import BagError, BagWriter, plant_state_seq, qos_record
@@ -81,8 +82,8 @@ EXCLUDED_TOPICS = ("/rosout", "/parameter_events")
 #: Progress of a recorded state stream ``X``: ``X/recorded`` (rosgraph_msgs/Clock, the stamp of the
 #: newest state written), every :data:`PROGRESS_EVERY` states and at least every
 #: :data:`PROGRESS_SIM_S` s of their simulation time. A lockstep plant waits for it (``lockstep_recorder_lead``).
-PROGRESS_SUFFIX = "/recorded"
-PROGRESS_EVERY = 32
+PROGRESS_SUFFIX = RECORDED_SUFFIX
+PROGRESS_EVERY = RECORDED_EVERY
 PROGRESS_SIM_S = 0.1
 #: Default subscription depth: ten seconds of a 1 kHz stream (a stalled recorder catches up losslessly).
 DEFAULT_DEPTH = 10000
@@ -138,6 +139,7 @@ class RecorderNode(Node):
         self._last_seq: dict[str, int] = {}
         self._progress: dict[str, list] = {}  # state topic -> [publisher, states since, stamp sent, newest stamp]
         self._cutoff_ns = 2**63 - 1  # no cut-off until a stop is requested
+        self._stopping = False
         self.gate_timeout = gate_timeout
         self._gate_deadline = time.monotonic() + gate_timeout
         self._poll_timer = self.create_timer(poll_period, self.poll_graph)
@@ -191,7 +193,8 @@ class RecorderNode(Node):
         return waiting
 
     def _selected(self, topic: str) -> bool:
-        return topic in self.wanted or (self.record_all and topic not in EXCLUDED_TOPICS)
+        return topic in self.wanted or (self.record_all and topic not in EXCLUDED_TOPICS
+                                        and not topic.endswith(PROGRESS_SUFFIX))
 
     def _subscribe(self, topic: str, msgtype: str, publishers: Sequence[TopicEndpointInfo]) -> None:
         """Subscribe with the QoS its publishers offer; provisionally (reliable, volatile) if none yet.
@@ -278,6 +281,8 @@ class RecorderNode(Node):
                                       throttle_duration_sec=1.0)
         if last is None or seq > last:
             self._last_seq[topic] = seq
+        if self._stopping:
+            return  # draining after a stop request (with a cut-off what is taken may not be written): no report
         progress = self._progress[topic]
         little = data[1] & 1
         progress[3] = struct.unpack_from("<iI" if little else ">iI", data, 4)
@@ -317,6 +322,7 @@ class RecorderNode(Node):
         Stops when nothing was taken for 10 ms, after ``timeout`` s, or when ``abort()``.
         """
         self._poll_timer.cancel()
+        self._stopping = True
         if self.message_info:
             self._cutoff_ns = cutoff_ns
         deadline = time.monotonic() + timeout
