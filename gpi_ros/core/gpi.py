@@ -442,9 +442,36 @@ class GpiLearner(WindowedLearner):
     def _dd_linear(self, S: RowBuffer, idx: slice, E: np.ndarray) -> np.ndarray:
         """``S_l E`` for the rows ``idx`` in the linear-quadratic case: with ``V = Σ_l E_l M[:, l, :]``
         (``n x m``), ``S_l E = M (I_xx,l V R⁻¹)`` (identical to the stored-``S_l`` product up to rounding)."""
+        return self._dd_of_ixx(S.Ixx[idx], E)
+
+    def _dd_of_ixx(self, Ixx: np.ndarray, E: np.ndarray) -> np.ndarray:
+        """``M (I_xx,l V R⁻¹)`` per row of ``Ixx`` (rows, n, n): linear in ``I_xx``, so sums of rows
+        (the anchored rows) give the sum of the products."""
         VR = np.einsum("klm,l->km", self._D3, E) @ self._Rinv
-        Z = S.Ixx[idx] @ VR                                      # (rows, n, m)
+        Z = Ixx @ VR                                             # (rows, n, m)
         return Z.reshape(Z.shape[0], -1) @ self._Dm2
+
+    def _policy_free_rows(self, recent: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The parts of the ``recent`` newest rows that do not depend on the evaluated policy, anchored
+        once for all sweeps (linear-quadratic case; None otherwise): ``φ(x_l) - φ(x_{l+1}) + a_l``,
+        ``q_l`` and ``I_xx,l``. Every row is linear in them (module docstring), so
+        :meth:`_rows_from` gives :func:`_gpi_rows`'s rows up to rounding without summing each sweep's."""
+        if not self._linear:
+            return None
+        S = self._stats
+        idx = S.indices(recent)
+        parts = (S.phi_start[idx] - S.phi_end[idx] + S.Du[idx], S.q[idx], S.Ixx[idx])
+        if self.config.anchored and parts[1].size:
+            groups = S.window[idx]
+            parts = tuple(cumulative_by_group(p, groups) for p in parts)
+        return parts
+
+    def _rows_from(self, parts: tuple[np.ndarray, np.ndarray, np.ndarray], E: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """``(Φ̂(E), Ψ̂(E))`` from :meth:`_policy_free_rows`."""
+        base, q, Ixx = parts
+        DDE = self._dd_of_ixx(Ixx, E)
+        return base + 0.5 * DDE, q + 0.25 * (DDE @ E)
 
     def _row(self, row: int, E: np.ndarray) -> tuple[np.ndarray, float]:
         """``(Φ̂_l(E), Ψ̂_l(E))`` of one committed row (module docstring)."""
@@ -633,9 +660,13 @@ class GpiLearner(WindowedLearner):
         sweeps = 0
         excitation = False
         self._last_cond = float("nan")
+        parts = None
         for sweep in range(c.sweeps):
             if sweep == 0 and first_rows is not None:  # the rows just built for the halt test
                 Phi, Psi = first_rows
+            elif self._linear:  # the policy-free parts summed once for every sweep
+                parts = parts or self._policy_free_rows(recent)
+                Phi, Psi = self._rows_from(parts, E)
             else:
                 Phi, Psi = _gpi_rows(self._stats, E, recent=recent, anchored=c.anchored, dd=self._dd)
             W, cond, problem = self._fit(Phi, Psi)
