@@ -93,16 +93,27 @@ def measure_failsafe_takeover(trials: int, log_dir: Path, failsafe_timeout: floa
             killed_at = time.time()
             os.kill(controller.pid, signal.SIGKILL)
 
-            def failsafe(after: bool) -> list[PlantState]:
-                return [s for s in listener.states if s.flags & PlantState.FLAG_FAILSAFE
-                        and (_stamp(s.publish_stamp) >= killed_at) == after]
-
             # a sample still in flight at the kill may carry a fail-safe of the live controller's
-            # stall (longer than the timeout): counted apart, not taken for the takeover
-            listener.spin_until(lambda: bool(failsafe(True)), 10.0, "fail-safe after the kill")
-            first = failsafe(True)[0]
+            # stall (longer than the timeout): counted apart, not taken for the takeover. Each state is
+            # looked at once (a listener behind by thousands of states must not rescan them per message).
+            seen = {"scanned": 0, "before": 0, "first": None}
+
+            def takeover() -> PlantState | None:
+                states = listener.states
+                while seen["first"] is None and seen["scanned"] < len(states):
+                    s = states[seen["scanned"]]
+                    seen["scanned"] += 1
+                    if s.flags & PlantState.FLAG_FAILSAFE:
+                        if _stamp(s.publish_stamp) >= killed_at:
+                            seen["first"] = s
+                        else:
+                            seen["before"] += 1
+                return seen["first"]
+
+            listener.spin_until(lambda: takeover() is not None, 10.0, "fail-safe after the kill")
+            first = seen["first"]
             results.append(TakeoverTrial(name, _stamp(first.publish_stamp) - killed_at, first.controller,
-                                         len(failsafe(False))))
+                                         seen["before"]))
             controller.popen.wait(timeout=5.0)
     finally:
         listener.close()

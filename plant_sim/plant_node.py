@@ -232,6 +232,7 @@ class PlantSimNode(Node):
         self._recorder_waits = 0
         self._recorder_wait_s = 0.0
         self._recorder_abandoned = False
+        self._recorder_reported = False
         self.create_service(InjectDamage, "inject_damage", self._locked(self._on_inject_damage))
         self.create_service(ResetPlant, "reset", self._locked(self._on_reset))
         self.create_service(SelectController, "select_controller", self._locked(self._on_select))
@@ -317,6 +318,10 @@ class PlantSimNode(Node):
         """The recorder's progress: publish the held sample once it is within the lead."""
         self._recorded_t = max(self._recorded_t, from_time(msg.clock))
         self._reported_mono = time.monotonic()
+        if not self._recorder_reported:  # (until its first report a recorder still being discovered is not waited for)
+            self._recorder_reported = True
+            self.get_logger().info(f"a recorder reports on {self.recorded_sub.topic_name}: the states go out at most "
+                                   f"{self.recorder_lead:g} s of simulation time ahead of what it has written")
         if self._held is not None and not self._behind_recorder(self._held.t):
             self._resume()
 

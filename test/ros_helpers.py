@@ -69,7 +69,9 @@ def lockstep_against_offline(scenario, controllers: list[str], out, timeout: flo
     recorded; one OS process per node, or the launcher's other ``processes`` layouts) and offline.
     Returns ``(launch result, gpi-ros analyze summary of the bag, offline summary)``: the ROS run
     and its independent truth. ``plant_parameters`` override the plant nodes' parameters (e.g.
-    ``lockstep_timeout``)."""
+    ``lockstep_timeout``; default here 10 s instead of the node's 1 s: a loaded CI machine stalled a
+    controller process for 1.2 and 1.8 s, and a plant that steps without the command is no longer the
+    offline run)."""
     from gpi_ros.analysis import analyze
     from gpi_ros.core.metrics import summarize
     from gpi_ros.core.runner import run_scenario
@@ -79,7 +81,7 @@ def lockstep_against_offline(scenario, controllers: list[str], out, timeout: flo
     stack = build_stack(scenario, clock_mode="lockstep", controllers=controllers, extra_subscribers=1)
     for node in stack.nodes:
         if node.executable == "plant_sim":
-            node.parameters.update(plant_parameters or {})
+            node.parameters.update({"lockstep_timeout": 10.0, **(plant_parameters or {})})
     result = launch(stack, out / "run", record=True, progress=False, timeout=timeout, processes=processes)
     ros = analyze([result.bag], out / "analysis")
     return result, ros, summarize(scenario, run_scenario(scenario, controllers))

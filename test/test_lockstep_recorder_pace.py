@@ -19,7 +19,6 @@ from __future__ import annotations
 import os
 import re
 import signal
-import time
 
 from rosgraph_msgs.msg import Clock
 
@@ -98,7 +97,10 @@ def test_frozen_recorder_loses_nothing(tmp_path):
         plant = group.start_node("plant", "plant_sim", _plant(ns, duration, "-p", "min_subscribers:=2",
                                                                "-p", "qos.depth:=1000"))
         group.wait(lambda: "sample 0 published" in plant.log(), 60.0, what="the plant to start")
-        time.sleep(0.5)
+        group.wait(lambda: "a recorder reports on" in plant.log(), 60.0, what="the plant to hear from the recorder")
+        # spin, not sleep: the progress reports queued since the node started (t = 0 while it waited for its
+        # subscribers) must be taken before the freeze, or three of them read as "stands still" at once
+        probe.spin_for(0.5)
         os.kill(rec.pid, signal.SIGSTOP)
         try:  # frozen until the plant stands still (held), or it ran on 3 s of simulation time (not held)
             progress.clear()
@@ -129,7 +131,7 @@ def _times(progress: list) -> list[float]:
 def _stands_still(progress: list) -> bool:
     """Three progress reports in a row (a second of wall time) at the same simulation time."""
     t = _times(progress)
-    return len(t) >= 3 and t[-1] == t[-2] == t[-3]
+    return len(t) >= 3 and t[-1] == t[-2] == t[-3] > 0.0
 
 
 def _ran_on(progress: list, seconds: float) -> bool:
