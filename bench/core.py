@@ -301,6 +301,25 @@ def bench_suite_update(calls: int) -> list[Row]:
                         f"L = 78", controller=name, median=statistics.median(times), min=min(times),
                         mean=statistics.fmean(times), p99=float(np.percentile(times, 99)), max=max(times),
                         n=len(times), target=SCALE_TARGET_S))
+        closes = time_window_closes(capture, scenario, name)
+        rows.append(Row(group="suite update", what="the sub-interval ends of that window before it (early fits, "
+                        "R-factor folds and merges)", config="chain6_two_damages: n = 12, L = 78", controller=name,
+                        median=statistics.median(closes), min=min(closes), mean=statistics.fmean(closes),
+                        p99=float(np.percentile(closes, 99)), max=max(closes), n=len(closes)))
+        # one solve of the compressed system (2L + 1 or 2L + mn rows, gpi_ros.core.row_factor): what each
+        # sweep or iteration costs at least, with cond(Phi) from the singular values
+        columns = learner._factors.columns
+        A, b = rng.standard_normal((columns, unknowns)), rng.standard_normal(columns)
+        floor = []
+        for i in range(calls * 3 + 1):
+            start = time.perf_counter()
+            least_squares(A, b)
+            if i:
+                floor.append(time.perf_counter() - start)
+        rows.append(Row(group="suite update", what=f"floor: one least_squares {columns} x {unknowns} (a sweep's "
+                        "compressed system)", config="chain6_two_damages: n = 12, L = 78", controller=name,
+                        median=statistics.median(floor), min=min(floor), mean=statistics.fmean(floor),
+                        p99=float(np.percentile(floor, 99)), max=max(floor), n=len(floor)))
         for shape in ((learner._learn_rows, unknowns), (learner.config.n, unknowns)):
             A, b = rng.standard_normal(shape), rng.standard_normal(shape[0])
             for label, solve in (("numpy.linalg.lstsq", lambda: np.linalg.lstsq(A, b, rcond=None)),
@@ -341,6 +360,8 @@ class Capture:
     u: np.ndarray
     kind: str
     sweeps: int
+    trajectory: Trajectory | None = None
+    k: int = 0
 
 
 def capture_first_decision(scenario: Scenario, name: str, kinds: tuple[str, ...] = ("update",),
@@ -380,7 +401,26 @@ def capture_first_decision(scenario: Scenario, name: str, kinds: tuple[str, ...]
             same_sweeps and events[-1].sweeps != first.sweeps):
         raise BenchError(f"{name}: replay did not reproduce the decision at t = {first.t:g} ({first.kind})")
     return Capture(before=before, at_decide=captured["learner"], t=float(traj.t[k]), x=traj.x[k].copy(),
-                   u=traj.u[k].copy(), kind=first.kind, sweeps=first.sweeps)
+                   u=traj.u[k].copy(), kind=first.kind, sweeps=first.sweeps, trajectory=traj, k=k)
+
+
+def time_window_closes(capture: Capture, scenario: Scenario, name: str) -> list[float]:
+    """Time every ``observe`` that closes a sub-interval in the window that the captured decision ends
+    (not the deciding sample): where the learners' early fits, R-factor folds and prepared merges run.
+    The learner is fed up to that window's start in batches, then one sample at a time."""
+    learner = build_controller(scenario.controller(name), scenario)
+    traj = capture.trajectory
+    k0 = max(capture.k - int(round(learner.T * scenario.rate_hz)) - 1, 0)
+    _feed(learner, scenario, traj, 0, k0)
+    times = []
+    for k in range(k0, capture.k):
+        closed = learner.subintervals_closed
+        start = time.perf_counter()
+        learner.observe(traj.t[k], traj.x[k], traj.u[k])
+        elapsed = time.perf_counter() - start
+        if learner.subintervals_closed != closed:
+            times.append(elapsed)
+    return times
 
 
 def time_decide(capture: Capture, calls: int, check: bool = True) -> tuple[list[float], int]:

@@ -64,3 +64,18 @@ def test_non_finite_data_raise_like_lapack():
     A[3, 4] = np.nan
     with pytest.raises(np.linalg.LinAlgError, match="least squares"):
         least_squares(A, b)
+
+
+def test_a_compressed_system_keeps_the_cut_off_of_the_rows_it_stands_for():
+    # singular values 1 ... 1e-14: 1e-14 is above the cut-off of 20 rows (20 eps = 4.4e-15) and below
+    # that of 1000 (2.2e-13): given rows=1000 (an R factor of 1000 rows) the rank is short, as it is
+    # for the 1000 rows themselves
+    rng = np.random.default_rng(5)
+    U, _ = np.linalg.qr(rng.standard_normal((20, 5)))
+    V, _ = np.linalg.qr(rng.standard_normal((5, 5)))
+    A = U @ np.diag([1.0, 0.5, 0.1, 1e-3, 1e-14]) @ V.T
+    b = rng.standard_normal(20)
+    assert least_squares(A, b)[2] == 5
+    W, cond, rank = least_squares(A, b, rows=1000)
+    assert rank == 4
+    np.testing.assert_allclose(W, np.linalg.pinv(A, rcond=1000 * np.finfo(float).eps) @ b, rtol=1e-8)

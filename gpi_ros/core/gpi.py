@@ -70,6 +70,10 @@ Modes
        learning episode ends). ``stall_windows`` refused windows with no help left give
        one ``stalled`` event naming the cause and the setting that would help.
 
+    In the linear-quadratic case the robust fits solve their rows from the R factor of the
+    policy-free rows ``[φ(x_l) - φ(x_{l+1}) + a_l, vech I_xx,l, q_l]`` (:mod:`gpi_ros.core.row_factor`):
+    ``2L + 1`` rows per solve whatever the number of rows read, the same least-squares solution.
+
     Defaults (``T``, ``n``, ``delta2`` None): ``n = max(30, 3L)``, ``T = n · 0.05 s``,
     ``δ2 = 0.05`` (``paper``: the paper's 6.6 s, 30, 1).
 """
@@ -78,7 +82,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 from scipy.linalg import lapack
@@ -88,6 +92,7 @@ from .errors import ConfigError
 from .events import HALT, REJECTED, RESTART, UPDATE, LearnerEvent
 from .least_squares import least_squares
 from .probing import ProbingConfig
+from .row_factor import RowFactor, RowFactors
 from .validation import as_matrix, as_vector, check_pd, check_psd, choice, integer, positive
 from .detection import ChangeDetector
 from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
@@ -252,6 +257,16 @@ class GpiConfig:
         )
 
 
+class _System(NamedTuple):
+    """A least-squares system ``Φ̂ W = Ψ̂`` of a fit: its rows as they are (``total`` and ``rows`` None),
+    or compressed by an R factor: then ``total`` is ``Σ_l Ψ̂_l`` and ``rows`` the number of rows it stands for."""
+
+    Phi: np.ndarray
+    Psi: np.ndarray
+    total: float | None = None
+    rows: int | None = None
+
+
 def _dd_general(S: RowBuffer, idx: slice, E: np.ndarray) -> np.ndarray:
     """``S_l E`` for the rows ``idx`` from the stored ``S_l = ∫ D R⁻¹ D'`` (any basis and input map)."""
     L = E.shape[0]
@@ -353,6 +368,16 @@ class GpiLearner(WindowedLearner):
             self._dd = self._dd_linear
         else:
             self._dd = _dd_general
+        # the robust fits' rows from their R factors (row_factor module): a decision solves 2L + 1 rows
+        # (policy-free row: base, vech I_xx, q) instead of every row it reads
+        self._factors = (RowFactors(2 * L + 1, span=self._learn_rows, anchored=self.config.anchored)
+                         if self._linear and self.config.mode == "robust" else None)
+        if self._linear:
+            i, j = np.triu_indices(n)
+            self._vech = (i, j)
+            U = np.zeros((i.size, n, n))
+            U[np.arange(i.size), i, j] = U[np.arange(i.size), j, i] = 1.0
+            self._vech_units = U                   # I_xx = Σ_k vech(I_xx)_k U_k
         self._prev_D: np.ndarray | None = None  # D(x_prev), cached between batches
         self._last_cond = float("nan")
         self._own_rows_of: np.ndarray | None = None  # weights the stored phi_own/psi_own rows are for
@@ -473,6 +498,45 @@ class GpiLearner(WindowedLearner):
         DDE = self._dd_of_ixx(Ixx, E)
         return base + 0.5 * DDE, q + 0.25 * (DDE @ E)
 
+    def _policy_free_row(self, row: int) -> np.ndarray:
+        """``y_l = [φ(x_l) - φ(x_{l+1}) + a_l, vech I_xx,l, q_l]`` of one committed row (linear case):
+        ``Φ̂_l(E) = y_l G_Φ(E)`` and ``Ψ̂_l(E) = y_l g_Ψ(E)`` (:meth:`_factored_rows`)."""
+        S = self._stats
+        return np.concatenate((S.phi_start[row] - S.phi_end[row] + S.Du[row], S.Ixx[row][self._vech], [S.q[row]]))
+
+    def _factor_of(self, recent: int) -> RowFactor | None:
+        """The R factor of the ``recent`` newest rows (all if fewer), if one covers exactly them and they
+        are at least as many as its columns (fewer rows are cheaper solved as they are)."""
+        if self._factors is None:
+            return None
+        rows = min(recent, self._stats.count)
+        return self._factors.of_newest(rows) if rows >= self._factors.columns else None
+
+    def _factored_rows(self, factor: RowFactor, E: np.ndarray) -> _System:
+        """``(R G_Φ(E), R g_Ψ(E))``: the rows of :func:`_gpi_rows` for ``E`` compressed to ``2L + 1``
+        (row_factor module). With ``C(E)`` the ``S_l E`` of each ``vech`` unit (``S_l E = vech(I_xx,l) C``),
+        ``G_Φ = [I; ½C; 0]`` and ``g_Ψ = [0; ¼CE; 1]``."""
+        L = self.L
+        C = self._dd_of_ixx(self._vech_units, E)              # (L, L)
+        R = factor.R
+        Rx = R[:, L : 2 * L]
+        CE = 0.25 * (C @ E)
+        Phi = R[:, :L] + 0.5 * (Rx @ C)
+        Psi = R[:, 2 * L] + Rx @ CE
+        total = float(factor.column_sums[2 * L] + factor.column_sums[L : 2 * L] @ CE)  # Σ_l Ψ̂_l
+        return _System(Phi, Psi, total, factor.rows)
+
+    def _fold_row(self, row: int) -> None:
+        """Commit a row to the R factors (robust mode, linear case); at a window's first sub-interval end,
+        prepare the merges its window-end decision will read (the fit's rows and, unconfirmed, the
+        learning rows), so that the decision pays one merge."""
+        F = self._factors
+        if F is None:
+            return
+        F.append(self._policy_free_row(row), int(self._stats.window[row]))
+        if self._closed == 1:
+            F.prepare_window_end({self._fit_rows, self._learn_rows}, self.n_sub, self._stats.count)
+
     def _row(self, row: int, E: np.ndarray) -> tuple[np.ndarray, float]:
         """``(Φ̂_l(E), Ψ̂_l(E))`` of one committed row (module docstring)."""
         S = self._stats
@@ -529,6 +593,7 @@ class GpiLearner(WindowedLearner):
         events: list[LearnerEvent] = []
         if self.config.mode == "robust":
             row = self._stats.last
+            self._fold_row(row)
             self._store_own_row(row)
             self._note_row_cost(float(self._stats.q[row]))
             if self._value_of is not None:
@@ -578,6 +643,10 @@ class GpiLearner(WindowedLearner):
         """Back to ``W0``; the ``keep`` newest rows (the sub-intervals that revealed the change:
         data of the new dynamics, valid for any policy) stay for the next fit."""
         self._stats.clear(keep=keep if self.config.mode == "robust" else 0)
+        if self._factors is not None:
+            idx = range(self._stats.ptr - self._stats.count, self._stats.ptr)
+            kept = np.array([self._policy_free_row(r) for r in idx]).reshape(len(idx), self._factors.columns)
+            self._factors.restart(kept, self._stats.window[self._stats.ptr - self._stats.count : self._stats.ptr])
         self._episode_restart(t)
         self.weights = self.W0.copy()
         self._value_of = None
@@ -615,9 +684,11 @@ class GpiLearner(WindowedLearner):
 
     def _decide_robust(self, t: float) -> list[LearnerEvent]:
         c = self.config
-        first_rows = _gpi_rows(self._stats, self.weights, recent=self._closed, anchored=c.anchored,
-                               own=self._own_rows_of is self.weights, dd=self._dd)
-        Phi, Psi = first_rows
+        window = self._factor_of(self._closed)
+        first_rows = (self._factored_rows(window, self.weights) if window is not None else
+                      _System(*_gpi_rows(self._stats, self.weights, recent=self._closed, anchored=c.anchored,
+                                         own=self._own_rows_of is self.weights, dd=self._dd)))
+        Phi, Psi = first_rows.Phi, first_rows.Psi
         eps = Psi - Phi @ self.weights
         r = _norm(eps)
         normalized = r / max(_norm(Psi), _TINY)
@@ -646,7 +717,7 @@ class GpiLearner(WindowedLearner):
             return events + ([] if stalled is None else [stalled])
         return [self._apply_update(t, accepted, problem, sweeps, r, normalized)]
 
-    def _sweep_fit(self, E: np.ndarray, first_rows: tuple[np.ndarray, np.ndarray] | None, recent: int
+    def _sweep_fit(self, E: np.ndarray, first_rows: _System | None, recent: int
                    ) -> tuple[tuple[np.ndarray, np.ndarray, float] | None, str, int, bool]:
         """Rule 4: fit, improve and re-evaluate on the same rows (the ``recent`` newest).
 
@@ -661,15 +732,18 @@ class GpiLearner(WindowedLearner):
         excitation = False
         self._last_cond = float("nan")
         parts = None
+        factor = self._factor_of(recent)
         for sweep in range(c.sweeps):
             if sweep == 0 and first_rows is not None:  # the rows just built for the halt test
-                Phi, Psi = first_rows
+                system = first_rows
+            elif factor is not None:  # the rows' R factor: 2L + 1 rows
+                system = self._factored_rows(factor, E)
             elif self._linear:  # the policy-free parts summed once for every sweep
                 parts = parts or self._policy_free_rows(recent)
-                Phi, Psi = self._rows_from(parts, E)
+                system = _System(*self._rows_from(parts, E))
             else:
-                Phi, Psi = _gpi_rows(self._stats, E, recent=recent, anchored=c.anchored, dd=self._dd)
-            W, cond, problem = self._fit(Phi, Psi)
+                system = _System(*_gpi_rows(self._stats, E, recent=recent, anchored=c.anchored, dd=self._dd))
+            W, cond, problem = self._fit(system)
             if sweep == 0:
                 self._last_cond = cond
                 excitation = problem.endswith(_NOT_EXCITED)
@@ -700,15 +774,16 @@ class GpiLearner(WindowedLearner):
         return self._event(t, UPDATE, f"{prefix}fitted {sweeps} sweep(s), cond(Phi) = {cond:.3g}{note}", r,
                            normalized, cond, sweeps=sweeps)
 
-    def _fit(self, Phi: np.ndarray, Psi: np.ndarray) -> tuple[np.ndarray, float, str]:
+    def _fit(self, system: _System) -> tuple[np.ndarray, float, str]:
         """Least squares ``W = Φ̂⁺Ψ̂`` (eq. 27) with the robust acceptance checks (rule 3)."""
         c = self.config
-        total = float(Psi.sum())
-        if not (math.isfinite(total) and _finite(Phi)):
+        Phi, Psi = system.Phi, system.Psi
+        total = float(Psi.sum()) if system.total is None else system.total
+        if not (math.isfinite(total) and _finite(Phi) and _finite(Psi)):
             return self.weights, float("nan"), "non-finite data"
         if total < c.min_window_cost:
             return self.weights, float("nan"), f"window cost {total:.3g} < min_window_cost = {c.min_window_cost:g}"
-        W, cond, rank = least_squares(Phi, Psi)
+        W, cond, rank = least_squares(Phi, Psi, rows=system.rows)
         if rank < self.L or cond > c.cond_max:
             return W, cond, f"cond(Phi) = {cond:.3g} > cond_max = {c.cond_max:g}{_NOT_EXCITED}"
         if not _finite(W):

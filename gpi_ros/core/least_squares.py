@@ -24,12 +24,14 @@ from scipy.linalg import lapack
 _EPS = float(np.finfo(float).eps)
 
 
-def least_squares(Phi: np.ndarray, Psi: np.ndarray) -> tuple[np.ndarray, float, int]:
+def least_squares(Phi: np.ndarray, Psi: np.ndarray, rows: int | None = None) -> tuple[np.ndarray, float, int]:
     """``(W, cond(Φ̂), rank)`` of ``min ||Φ̂ W - Ψ̂||`` (module docstring).
 
-    Singular values below ``max(shape) · eps · s_max`` (numpy.linalg.pinv's cut-off) count as
+    Singular values below ``max(rows, L) · eps · s_max`` (numpy.linalg.pinv's cut-off) count as
     zero; the rank is the number of the others, and a rank-deficient system gets the
-    minimum-norm solution, as the pseudoinverse gives.
+    minimum-norm solution, as the pseudoinverse gives. ``rows`` (default: ``Φ̂``'s) is the number
+    of rows the system stands for: a system compressed by an R factor
+    (:mod:`gpi_ros.core.row_factor`) keeps the cut-off of the rows it replaces.
 
     Raises
     ------
@@ -38,9 +40,10 @@ def least_squares(Phi: np.ndarray, Psi: np.ndarray) -> tuple[np.ndarray, float, 
         illegal (e.g. no rows). Callers check the data are finite first (an infinity gives
         NaN weights, not an error).
     """
-    rows, L = Phi.shape
-    if rows >= L > 0:
-        augmented = np.empty((rows, L + 1), order="F")
+    given, L = Phi.shape
+    rows = given if rows is None else max(int(rows), given)
+    if given >= L > 0:
+        augmented = np.empty((given, L + 1), order="F")
         augmented[:, :L] = Phi
         augmented[:, L] = Psi
         qr, _, _, info = lapack.dgeqrf(augmented, overwrite_a=1)
@@ -51,18 +54,19 @@ def least_squares(Phi: np.ndarray, Psi: np.ndarray) -> tuple[np.ndarray, float, 
                 W, info = lapack.dtrtrs(R, qr[:L, L])
                 if info == 0:
                     return W, float(svals[0] / svals[-1]), L
-    return _svd_least_squares(Phi, Psi)
+    return _svd_least_squares(Phi, Psi, rows)
 
 
-def _svd_least_squares(Phi: np.ndarray, Psi: np.ndarray) -> tuple[np.ndarray, float, int]:
+def _svd_least_squares(Phi: np.ndarray, Psi: np.ndarray, rows: int | None = None) -> tuple[np.ndarray, float, int]:
     """:func:`least_squares` by one LAPACK ``dgelss`` (SVD least squares): any shape and rank."""
-    rows, L = Phi.shape
-    rhs = np.zeros(max(rows, L))  # dgelss returns the solution in the first L entries
-    rhs[:rows] = Psi
+    given, L = Phi.shape
+    rows = given if rows is None else rows
+    rhs = np.zeros(max(given, L))  # dgelss returns the solution in the first L entries
+    rhs[:given] = Psi
     _, solution, svals, rank, _, info = lapack.dgelss(Phi, rhs, cond=max(rows, L) * _EPS)
     if info != 0:
         what = "SVD did not converge" if info > 0 else f"illegal argument {-info}"
         raise np.linalg.LinAlgError(f"least squares: {what} (LAPACK dgelss info = {info})")
-    smallest = svals[min(rows, L) - 1]
+    smallest = svals[min(given, L) - 1]
     cond = float(svals[0] / smallest) if smallest > 0 else float("inf")
     return solution[:L].copy(), cond, int(rank)

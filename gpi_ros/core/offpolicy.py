@@ -37,6 +37,7 @@ from .events import REJECTED, RESTART, UPDATE, LearnerEvent
 from .gpi import SUBINTERVAL
 from .least_squares import least_squares
 from .probing import ProbingConfig
+from .row_factor import RowFactor, RowFactors
 from .validation import as_matrix, check_pd, check_psd, integer, positive
 from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
 
@@ -154,6 +155,16 @@ class OffPolicyLearner(WindowedLearner):
         self._rows = RowBuffer(self._learn_rows + 1, x_start=(n,), x_end=(n,),
                                phi_start=(self.L,), phi_end=(self.L,),
                                Ixx=(n, n), Iux=(m, n), Iuu=(m, m))
+        # the fits' equations from the R factors of the policy-free rows [φ(x_l) - φ(x_{l+1}), vec I_ux, vech I_xx]
+        # (row_factor module): 2L + mn rows per solve instead of every row the fit reads
+        self._factors = RowFactors(2 * self.L + m * n, span=self._learn_rows, anchored=True)
+        i, j = np.triu_indices(n)
+        self._vech = (i, j)
+        U = np.zeros((i.size, n, n))
+        U[np.arange(i.size), i, j] = U[np.arange(i.size), j, i] = 1.0
+        self._vech_units = U                                      # I_xx = Σ_k vech(I_xx)_k U_k
+        # coupling 2 vec(R I_ux) = vec(I_ux) G_ux (row-major vec of m x n)
+        self._G_ux = np.stack([2.0 * (self.R @ E.reshape(m, n)).ravel() for E in np.eye(m * n)])
         self.iteration = 0
         self._K = self.K0.copy()
         self.weights = np.zeros(self.L)
@@ -216,10 +227,38 @@ class OffPolicyLearner(WindowedLearner):
         groups = S.window[idx]
         return cumulative_by_group(A, groups), cumulative_by_group(b, groups)
 
+    def _policy_free_row(self, row: int) -> np.ndarray:
+        """``y_l = [φ(x_l) - φ(x_{l+1}), vec I_ux,l, vech I_xx,l]``: ``[A_l(K) b_l(K)] = y_l G(K)``."""
+        S = self._rows
+        return np.concatenate((S.phi_start[row] - S.phi_end[row], S.Iux[row].ravel(), S.Ixx[row][self._vech]))
+
+    def _factor_of(self, rows: int) -> RowFactor | None:
+        """The R factor of the ``rows`` newest rows if one covers exactly them and they are at least as
+        many as its columns (fewer rows are cheaper solved as they are)."""
+        return self._factors.of_newest(rows) if rows >= self._factors.columns else None
+
+    def _factored_equations(self, K: np.ndarray, factor: RowFactor) -> tuple[np.ndarray, np.ndarray]:
+        """``(R G_A(K), R g_b(K))``: :meth:`_equations` compressed (row_factor module). ``G_A`` maps
+        ``φ`` differences to the ``W`` columns and ``I_ux`` (``G_ux``), ``I_xx`` (``2 vec(R K U_k)``) to
+        the coupling; ``g_b`` maps ``vech I_xx`` to ``⟨Q + K'RK, U_k⟩``."""
+        L, mn = self.L, self.m * self.n_states
+        U = self._vech_units
+        G_xx = 2.0 * np.einsum("ij,kjn->kin", self.R @ K, U).reshape(U.shape[0], mn)
+        w = np.einsum("ij,kij->k", self.Q + K.T @ self.R @ K, U)
+        R = factor.R
+        A = np.empty((R.shape[0], L + mn))
+        A[:, :L] = R[:, :L]
+        A[:, L:] = R[:, L : L + mn] @ self._G_ux + R[:, L + mn :] @ G_xx
+        return A, R[:, L + mn :] @ w
+
     # ------------------------------------------------------------- decisions
     def _finish_subinterval(self, t: float, x: np.ndarray, last: bool) -> tuple[list[LearnerEvent], bool]:
         phi = self.basis.features(x[None, :])[0]
         self._rows.close(x_end=x, phi_end=phi)
+        self._factors.append(self._policy_free_row(self._rows.last), int(self._rows.window[self._rows.last]))
+        if self._closed == 1:
+            self._factors.prepare_window_end({self.config.n * self.config.memory, self._learn_rows}, self.n_sub,
+                                             self._rows.count)
         self._note_row_cost(float(np.sum(self.Q * self._rows.Ixx[self._rows.last])))
         if self._fit is None and self.config.eager and not last and self._rows.count >= self._unknowns:
             events = self._solve(t, self._learn_rows, early=True)
@@ -249,6 +288,10 @@ class OffPolicyLearner(WindowedLearner):
     def _restart(self, t: float, reason: str, residual: float, normalized: float, keep: int = 0) -> LearnerEvent:
         """Back to ``K0``; the ``keep`` newest rows (those that revealed the change) stay."""
         self._rows.clear(keep=keep)
+        S = self._rows
+        kept = range(S.ptr - S.count, S.ptr)
+        self._factors.restart(np.array([self._policy_free_row(r) for r in kept]).reshape(len(kept), self._factors.columns),
+                              S.window[S.ptr - S.count : S.ptr])
         self._K = self.K0.copy()
         self._fit = None
         self._detector.reset()
@@ -342,12 +385,17 @@ class OffPolicyLearner(WindowedLearner):
         problem = ""
         iterations = 0
         excitation = False
+        rows = idx.stop - idx.start if isinstance(idx, slice) else len(idx)
+        factor = self._factor_of(rows) if isinstance(idx, slice) and idx.stop == self._rows.ptr else None
         for i in range(self.config.iterations):
-            A, b = self._equations(K, idx)
+            if factor is not None:
+                A, b = self._factored_equations(K, factor)
+            else:
+                A, b = self._equations(K, idx)
             if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
                 problem = "non-finite data"
                 break
-            z, cond, rank = least_squares(A, b)
+            z, cond, rank = least_squares(A, b, rows=rows)
             if rank < A.shape[1] or cond > self.config.cond_max:
                 problem = f"rank condition not met: cond = {cond:.3g} > cond_max = {self.config.cond_max:g}"
                 excitation = i == 0

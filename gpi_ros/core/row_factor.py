@@ -1,0 +1,197 @@
+"""Fixed-size statistics of the learners' growing row sets: R factors of their policy-free rows.
+
+Both model-free learners solve, at each decision, least-squares systems whose rows are linear
+in a *policy-free* row ``y_l`` (``c`` numbers per sub-interval) and whose dependence on the
+evaluated policy ``E`` is a matrix ``G(E)`` applied on the right:
+
+.. math::
+    [\\hat Φ(E)\\;\\hat Ψ(E)] = Y\\,G(E), \\qquad Y = [y_1; \\dots; y_N] \\in \\mathbb{R}^{N \\times c}
+
+(GPI with the quadratic basis and a known ``B``: ``y_l = [φ(x_l) - φ(x_{l+1}) + a_l,
+\\mathrm{vech}\\,I_{xx,l}, q_l]``, :mod:`gpi_ros.core.gpi`; the off-policy learner: ``y_l =
+[φ(x_l) - φ(x_{l+1}), \\mathrm{vec}\\,I_{ux,l}, \\mathrm{vech}\\,I_{xx,l}]``). With the thin QR
+``Y = Q_Y R_Y`` (``R_Y`` upper triangular, ``c x c``, ``Q_Y`` with orthonormal columns),
+
+.. math::
+    \\min_W \\|\\hat Φ W - \\hat Ψ\\| = \\min_W \\|R_Y G_Φ W - R_Y g_Ψ\\|,
+
+the same solution, the same singular values (so the same ``cond(Φ̂)``) and the same residual
+norm, from ``c`` rows instead of ``N``: at n = 12 states, 157 rows instead of the 936 of four
+windows. ``R_Y`` comes from Householder QR (LAPACK ``dtpqrt``: a triangle on top of new rows),
+backward stable like one QR of ``Y`` -- no normal equations, whose squared condition number
+(``cond_max² = 1e16``) would lose every digit.
+
+Bookkeeping (:class:`RowFactors`): the rows are kept as *segments*, one per anchoring group
+(window) -- or a restart's kept rows --, each with the triangle of its rows in anchored form (a
+running sum from the segment's first row, as :func:`~gpi_ros.core.windowing.cumulative_by_group`
+gives for rows read from there). New rows wait in a block of ``block`` rows and are folded
+together (one ``dtpqrt`` call costs about the same for 1 row as for 8 at c = 157). The factor of
+the ``k`` newest rows exists when they start at a segment's first row: it is the segments'
+triangles merged (a triangle on a triangle, ``dtpqrt`` with a triangular block). The merge of the
+finished segments a decision will read can be prepared before it (:meth:`RowFactors.prepare`), so
+the decision pays one merge. A row set that starts inside a segment (after a window cut short by a
+data break, or a restart's kept rows, the newest ``k`` rows rarely start at a window) takes that
+segment's tail from the raw rows kept for the purpose, anchored from its first row, in one fold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import lapack
+
+#: LAPACK block size of the dtpqrt calls (the fastest of 1, 8, 32 and c at c = 157 on the dev machine)
+_NB = 8
+
+
+@dataclass
+class RowFactor:
+    """``R`` with ``R'R = Y'Y`` of a row set, with ``1'Y`` (the sums of its rows) and its row count."""
+
+    R: np.ndarray
+    column_sums: np.ndarray
+    rows: int
+
+
+def _fold(R: np.ndarray, rows: np.ndarray, triangular: bool = False) -> np.ndarray:
+    """The triangle of ``[R; rows]`` (``rows`` upper triangular ``c x c`` with ``triangular``)."""
+    a, _, _, info = lapack.dtpqrt(rows.shape[0] if triangular else 0, min(_NB, R.shape[0]), R, rows,
+                                  overwrite_a=1)
+    if info != 0:  # an illegal argument: a programming error, not data
+        raise ValueError(f"dtpqrt: illegal argument {-info}")
+    return a
+
+
+def merge(upper: RowFactor, lower: RowFactor) -> RowFactor:
+    """The factor of two row sets together (the triangles stacked and reduced)."""
+    R = _fold(np.array(upper.R, order="F"), lower.R, triangular=True)
+    return RowFactor(R, upper.column_sums + lower.column_sums, upper.rows + lower.rows)
+
+
+class _Segment:
+    """Rows of one anchoring group from ``first``: folded triangle plus the rows still pending."""
+
+    def __init__(self, columns: int, first: int, group: int, block: int) -> None:
+        self.first, self.group, self.block = first, group, block
+        self.R = np.zeros((columns, columns), order="F")
+        self.column_sums = np.zeros(columns)
+        self.rows = 0
+        self._running = np.zeros(columns)
+        self._pending = np.zeros((block, columns))
+        self._waiting = 0
+
+    @property
+    def end(self) -> int:
+        return self.first + self.rows
+
+    def add(self, row: np.ndarray, anchored: bool) -> None:
+        if anchored:
+            self._running += row
+            row = self._running
+        self._pending[self._waiting] = row
+        self._waiting += 1
+        self.column_sums += row
+        self.rows += 1
+        if self._waiting == self.block:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._waiting:
+            self.R = _fold(self.R, self._pending[: self._waiting])
+            self._waiting = 0
+
+    def factor(self) -> RowFactor:
+        self.flush()
+        return RowFactor(self.R, self.column_sums.copy(), self.rows)
+
+
+class RowFactors:
+    """The R factors of the row sets a decision may read (module docstring).
+
+    Parameters
+    ----------
+    columns
+        ``c``, the length of a row.
+    span
+        The most rows any decision reads: older segments are dropped.
+    anchored
+        Rows in anchored form (running sums per segment) rather than as they are.
+    block
+        Rows folded together.
+    """
+
+    def __init__(self, columns: int, span: int, anchored: bool, block: int = 8) -> None:
+        self.columns, self.span, self.anchored, self.block = int(columns), int(span), bool(anchored), int(block)
+        self.total = 0                           # rows committed so far (the next row's absolute index)
+        self._segments: list[_Segment] = []
+        self._merged: dict[tuple[int, int], RowFactor] = {}  # rows [start, open segment's first) merged
+        self._raw = np.zeros((self.span + 1, self.columns))  # the newest raw rows (ring, absolute index % size)
+
+    def append(self, row: np.ndarray, group: int) -> None:
+        """Commit one raw row of anchoring group ``group`` (a new group starts a segment)."""
+        if not self._segments or self._segments[-1].group != group:
+            if self._segments:
+                self._segments[-1].flush()
+            self._segments.append(_Segment(self.columns, self.total, group, self.block))
+            oldest = self.total + 1 - self.span
+            while self._segments and self._segments[0].end <= oldest:
+                self._segments.pop(0)  # (no decision reads that far back any more)
+            self._merged = {k: v for k, v in self._merged.items() if k[0] >= oldest}
+        self._segments[-1].add(row, self.anchored)
+        self._raw[self.total % self._raw.shape[0]] = row
+        self.total += 1
+
+    def restart(self, kept_rows: np.ndarray, kept_groups: np.ndarray) -> None:
+        """The learner forgot every row but ``kept_rows`` (oldest first): they start the segments."""
+        self._segments.clear()
+        self._merged.clear()
+        self.total -= kept_rows.shape[0]
+        for row, group in zip(kept_rows, kept_groups):
+            self.append(row, int(group))
+
+    def of_newest(self, rows: int) -> RowFactor | None:
+        """The factor of the ``rows`` newest committed rows, or None if they are not all kept here
+        (older than the span, or from before a restart)."""
+        start = self.total - rows
+        if rows <= 0 or not self._segments or start < max(self._segments[0].first, self.total - self.span):
+            return None
+        open_segment = self._segments[-1]
+        if start >= open_segment.first:
+            return open_segment.factor() if start == open_segment.first else self._tail(start, self.total)
+        return merge(self._before_open(start), open_segment.factor())
+
+    def prepare(self, start: int) -> None:
+        """Merge now the rows from ``start`` (absolute index) to the open segment, so that a later
+        :meth:`of_newest` from there pays one merge."""
+        if self._segments and max(self._segments[0].first, self.total - self.span) <= start < self._segments[-1].first:
+            self._before_open(start)
+
+    def prepare_window_end(self, reads: set[int], window_rows: int, available: int) -> None:
+        """At the first row of a window of ``window_rows`` rows: prepare the merges a decision at its end
+        reading the newest ``rows`` (each of ``reads``) will need; ``available``: rows committed now."""
+        end = self.total - 1 + window_rows
+        for rows in reads:
+            self.prepare(max(end - rows, self.total - available))
+
+    def _before_open(self, start: int) -> RowFactor:
+        """Rows ``[start, open segment's first)`` merged (cached: they do not change any more)."""
+        key = (start, self._segments[-1].first)
+        cached = self._merged.get(key)
+        if cached is None:
+            i = next(i for i, s in enumerate(self._segments) if s.first <= start < s.end)
+            first = self._segments[i]
+            cached = first.factor() if start == first.first else self._tail(start, first.end)
+            for segment in self._segments[i + 1 : -1]:
+                cached = merge(cached, segment.factor())
+            self._merged[key] = cached
+        return cached
+
+    def _tail(self, start: int, end: int) -> RowFactor:
+        """The factor of raw rows ``[start, end)`` of one segment, anchored from ``start``: one fold."""
+        size = self._raw.shape[0]
+        rows = self._raw[np.arange(start, end) % size]
+        if self.anchored:
+            rows = rows.cumsum(axis=0)
+        R = _fold(np.zeros((self.columns, self.columns), order="F"), rows)
+        return RowFactor(R, rows.sum(axis=0), end - start)

@@ -1,0 +1,145 @@
+"""R factors of the learners' policy-free rows (gpi_ros.core.row_factor) against the rows themselves.
+
+Truth: the Gram matrix and column sums of the anchored rows (windowing.cumulative_by_group on the
+slice a decision reads), and numpy's least squares on the rows as they are.
+"""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gpi_ros.core.events import RESTART, UPDATE
+from gpi_ros.core.gpi import GpiLearner
+from gpi_ros.core.least_squares import least_squares
+from gpi_ros.core.offpolicy import OffPolicyLearner
+from gpi_ros.core.row_factor import RowFactors
+from gpi_ros.core.runner import run_scenario
+from gpi_ros.core.scenario import load_scenario
+from gpi_ros.core.windowing import cumulative_by_group
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+
+
+def _stream(rng, sizes, columns):
+    """Rows (scaled over 6 decades, like the learners' columns) and their groups (windows)."""
+    groups = np.repeat(np.arange(len(sizes)), sizes)
+    scale = np.logspace(0, 6, columns)
+    return rng.standard_normal((groups.size, columns)) * scale, groups
+
+
+def _check(factor, rows, groups, anchored=True):
+    A = cumulative_by_group(rows, groups) if anchored else rows
+    assert factor is not None and factor.rows == A.shape[0]
+    gram = A.T @ A
+    np.testing.assert_allclose(factor.R.T @ factor.R, gram, rtol=1e-10, atol=1e-12 * np.abs(gram).max())
+    assert np.array_equal(factor.R, np.triu(factor.R))
+    np.testing.assert_allclose(factor.column_sums, A.sum(axis=0), rtol=1e-12, atol=1e-9 * np.abs(A).max())
+
+
+@pytest.mark.parametrize("block", [1, 3, 8])
+@pytest.mark.parametrize("anchored", [True, False])
+def test_factor_of_the_newest_rows_is_their_triangle(block, anchored):
+    # windows of unequal length (a window cut short by a data break), folded in blocks that do not
+    # divide them: every window-aligned set of newest rows has the triangle of its anchored rows
+    rng = np.random.default_rng(0)
+    rows, groups = _stream(rng, [13, 20, 7, 20, 20], 9)
+    factors = RowFactors(9, span=60, anchored=anchored, block=block)
+    for row, group in zip(rows, groups):
+        factors.append(row, int(group))
+    assert factors.total == rows.shape[0]
+    for k in (20, 40, 47):  # one, two, three windows (one of 7 rows)
+        _check(factors.of_newest(k), rows[-k:], groups[-k:], anchored)
+    for k in (5, 21, 33, 60):  # sets that start inside a window: its tail anchored from their first row
+        _check(factors.of_newest(k), rows[-k:], groups[-k:], anchored)
+    factors.prepare(80 - 55)   # a prepared merge from inside a window serves the set from there
+    assert (25, 60) in factors._merged
+    _check(factors.of_newest(55), rows[-55:], groups[-55:], anchored)
+    assert factors.of_newest(61) is None and factors.of_newest(0) is None  # beyond the span; no rows
+    factors.append(rows[0], 5)  # a new window: the windows no decision reaches any more are dropped
+    assert factors._segments[0].first == 13
+    _check(factors.of_newest(48), np.vstack((rows[-47:], rows[:1])), np.r_[groups[-47:], 5], anchored)
+
+
+def test_prepared_merge_is_the_same_factor_and_cached():
+    rng = np.random.default_rng(1)
+    rows, groups = _stream(rng, [10, 10, 10, 4], 6)
+    factors = RowFactors(6, span=40, anchored=True, block=4)
+    for row, group in zip(rows, groups):
+        factors.append(row, int(group))
+    factors.prepare(0)                      # the three finished windows merged before the decision
+    assert len(factors._merged) == 1
+    _check(factors.of_newest(34), rows, groups)
+    factors.append(rows[-1], int(groups[-1]))  # the open window grows: the prepared merge still serves
+    _check(factors.of_newest(35), np.vstack((rows, rows[-1])), np.r_[groups, groups[-1]])
+    assert len(factors._merged) == 1
+
+
+def test_restart_keeps_the_kept_rows_anchored_from_their_first():
+    # a restart keeps the newest rows of a window (those that revealed the change): their factor is
+    # anchored from the first kept row, as the learner's rows read from there are
+    rng = np.random.default_rng(2)
+    rows, groups = _stream(rng, [10, 10], 5)
+    factors = RowFactors(5, span=30, anchored=True, block=3)
+    for row, group in zip(rows, groups):
+        factors.append(row, int(group))
+    factors.restart(rows[-3:], groups[-3:])
+    assert factors.total == 20
+    more, _ = _stream(rng, [6], 5)
+    for row in more:
+        factors.append(row, 2)
+    kept_and_new = np.vstack((rows[-3:], more))
+    _check(factors.of_newest(9), kept_and_new, np.r_[groups[-3:], [2] * 6])
+    _check(factors.of_newest(6), more, np.full(6, 2))
+    assert factors.of_newest(10) is None and factors.of_newest(12) is None  # the rows before the restart are gone
+
+
+def test_factored_least_squares_equals_the_rows_least_squares():
+    # the system R G instead of Y G: the same solution, condition number, rank and residual norm
+    rng = np.random.default_rng(3)
+    rows, groups = _stream(rng, [30, 30, 30], 11)
+    factors = RowFactors(11, span=90, anchored=True)
+    for row, group in zip(rows, groups):
+        factors.append(row, int(group))
+    Y = cumulative_by_group(rows, groups)
+    G = rng.standard_normal((11, 6))
+    factor = factors.of_newest(90)
+    W, cond, rank = least_squares(Y @ G[:, :5], Y @ G[:, 5])
+    Wc, condc, rankc = least_squares(factor.R @ G[:, :5], factor.R @ G[:, 5], rows=factor.rows)
+    np.testing.assert_allclose(Wc, W, rtol=1e-8)
+    np.testing.assert_allclose(condc, cond, rtol=1e-8)
+    assert rank == rankc == 5
+    np.testing.assert_allclose(np.linalg.norm(factor.R @ (G[:, :5] @ Wc - G[:, 5])),
+                               np.linalg.norm(Y @ (G[:, :5] @ W - G[:, 5])), rtol=1e-8)
+    W_np = np.linalg.lstsq(Y @ G[:, :5], Y @ G[:, 5], rcond=None)[0]
+    np.testing.assert_allclose(Wc, W_np, rtol=1e-8)
+
+
+@pytest.mark.parametrize("name, learner", [("gpi", GpiLearner), ("offpolicy", OffPolicyLearner)])
+def test_learner_decisions_from_the_factors_equal_the_decisions_from_the_rows(monkeypatch, name, learner):
+    # the fits solve R G (2L + 1 or 2L + mn rows) instead of the rows they read: the same events (kind,
+    # time) and weights as the same learner solving every row, on the suite's 3-mass
+    # chain (L = 21; 4 windows of rows while unconfirmed; the damage at 30 s, a restart with kept rows),
+    # and the factors did serve most fits
+    scenario = replace(load_scenario(CONFIG / "suite" / "chain3_stiffness_loss.yaml"), duration=45.0)
+    served = []
+    factor_of = learner._factor_of
+
+    def counting(self, rows):
+        factor = factor_of(self, rows)
+        served.append(factor is not None)
+        return factor
+
+    monkeypatch.setattr(learner, "_factor_of", counting)
+    factored = run_scenario(scenario, [name])[name]
+    monkeypatch.setattr(learner, "_factor_of", lambda self, rows: None)
+    rows = run_scenario(scenario, [name])[name]
+    assert sum(served) >= 10 and sum(served) >= 0.5 * len(served), (sum(served), len(served))
+    # (not the sweeps/iterations count: at the off-policy learner's first fit cond = 8.7e7, and where its
+    # iteration stops, 7 or 9, moves with the rounding; the gains it ends with agree to 1.6e-9)
+    events = [(e.kind, e.t) for e in rows.events]
+    assert [(e.kind, e.t) for e in factored.events] == events
+    assert RESTART in {k for k, _ in events} and sum(k == UPDATE for k, _ in events) >= 3
+    for a, b in zip(factored.events, rows.events):
+        np.testing.assert_allclose(a.weights, b.weights, rtol=1e-7, atol=1e-9 * np.abs(b.weights).max())
