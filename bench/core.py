@@ -38,7 +38,11 @@ Every measurement uses the scenarios of ``config/paper.yaml`` and
    reads up to 4 windows of rows), with its floor measured in the same run: one
    ``numpy.linalg.lstsq`` of the shape the update solves (and of one window's), and one solve of
    the learners' own :func:`gpi_ros.core.least_squares.least_squares` (QR) of it. An update is
-   ``sweeps`` (gpi) or ``iterations`` (offpolicy) such solves plus building their rows.
+   ``sweeps`` (gpi) or ``iterations`` (offpolicy) such solves plus building their rows; since the
+   R factors (:mod:`gpi_ros.core.row_factor`) each solve has ``2L + 1`` (gpi) or ``2L + mn`` rows,
+   and the rows also print: the same update solving every row (factors off), the compressed solve's
+   floor, and the sub-interval ends of the window before the update (where the factors are folded
+   and merged, and the early fits run).
 
 Nothing here is a test: the script only prints numbers and PASS/FAIL against the
 targets; its exit code is 0 whatever the numbers are.
@@ -47,6 +51,7 @@ targets; its exit code is 0 whatever the numbers are.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import cProfile
 import io
@@ -60,7 +65,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 import yaml
@@ -301,6 +306,12 @@ def bench_suite_update(calls: int) -> list[Row]:
                         f"L = 78", controller=name, median=statistics.median(times), min=min(times),
                         mean=statistics.fmean(times), p99=float(np.percentile(times, 99)), max=max(times),
                         n=len(times), target=SCALE_TARGET_S))
+        with rows_solved_as_they_are(type(learner)):  # the same decision without the R factors
+            plain, _ = time_decide(capture, calls, check=False)
+        rows.append(Row(group="suite update", what="the same update solving every row (R factors off)",
+                        config="chain6_two_damages: n = 12, L = 78", controller=name,
+                        median=statistics.median(plain), min=min(plain), mean=statistics.fmean(plain),
+                        p99=float(np.percentile(plain, 99)), max=max(plain), n=len(plain)))
         closes = time_window_closes(capture, scenario, name)
         rows.append(Row(group="suite update", what="the sub-interval ends of that window before it (early fits, "
                         "R-factor folds and merges)", config="chain6_two_damages: n = 12, L = 78", controller=name,
@@ -402,6 +413,18 @@ def capture_first_decision(scenario: Scenario, name: str, kinds: tuple[str, ...]
         raise BenchError(f"{name}: replay did not reproduce the decision at t = {first.t:g} ({first.kind})")
     return Capture(before=before, at_decide=captured["learner"], t=float(traj.t[k]), x=traj.x[k].copy(),
                    u=traj.u[k].copy(), kind=first.kind, sweeps=first.sweeps, trajectory=traj, k=k)
+
+
+@contextlib.contextmanager
+def rows_solved_as_they_are(learner_class: type) -> Iterator[None]:
+    """Within the block the learners of ``learner_class`` find no R factor (gpi_ros.core.row_factor)
+    and solve every row they read, as before the factors: the comparison of item 5."""
+    factor_of = learner_class._factor_of
+    learner_class._factor_of = lambda self, rows: None
+    try:
+        yield
+    finally:
+        learner_class._factor_of = factor_of
 
 
 def time_window_closes(capture: Capture, scenario: Scenario, name: str) -> list[float]:

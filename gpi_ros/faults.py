@@ -110,7 +110,9 @@ def measure_failsafe_takeover(trials: int, log_dir: Path, failsafe_timeout: floa
                             seen["before"] += 1
                 return seen["first"]
 
-            listener.spin_until(lambda: takeover() is not None, 10.0, "fail-safe after the kill")
+            # (60 s: a listener slower than the plant's 1 kHz lags by up to its history, 10 000 samples,
+            # and the post-kill samples stay queued behind them; the delay comes from the plant's stamps)
+            listener.spin_until(lambda: takeover() is not None, 60.0, "fail-safe after the kill")
             first = seen["first"]
             results.append(TakeoverTrial(name, _stamp(first.publish_stamp) - killed_at, first.controller,
                                          seen["before"]))

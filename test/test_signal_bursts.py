@@ -28,9 +28,23 @@ from gpi_ros.stack import build_stack
 ROOT = Path(__file__).resolve().parents[1]
 LIB = Path(sys.prefix) / "lib" / "gpi_ros"
 #: seconds after the start at which a burst begins: interpreter start-up / imports, node
-#: construction and DDS discovery, spinning (measured start-up to spinning ~1-2 s here)
+#: construction and DDS discovery, spinning (measured start-up to spinning ~1-2 s here). A signal
+#: before the interpreter has run the entry point takes the default action (entry_points docstring):
+#: a moment is never earlier than 1.5 x the machine's measured time to that point (_handler_ready_s;
+#: on a slow CI machine it exceeded 0.3 s and three nodes ended -15)
 MOMENTS = (0.3, 0.8, 3.0)
 ABORT_MARKERS = ("terminate called", "Traceback", "error_already_set", "core dumped")
+
+
+def _handler_ready_s() -> float:
+    """Seconds from exec to the stop-signal handler on this machine: an interpreter importing
+    gpi_ros.signals, as the console scripts do first (the slowest of three)."""
+    times = []
+    for _ in range(3):
+        start = time.monotonic()
+        subprocess.run([sys.executable, "-c", "import gpi_ros.signals"], check=True, env=ros_environment())
+        times.append(time.monotonic() - start)
+    return max(times)
 
 
 def _commands(tmp_path: Path) -> dict[str, list[str]]:
@@ -50,13 +64,14 @@ def _commands(tmp_path: Path) -> dict[str, list[str]]:
 @pytest.mark.skipif(not (LIB / "plant_sim").exists(), reason=f"{LIB} missing: run make bootstrap")
 @pytest.mark.parametrize("moment", MOMENTS)
 def test_signal_bursts_end_every_node_cleanly(tmp_path, moment):
+    ready = _handler_ready_s()
     procs = {}
     for kind, command in _commands(tmp_path).items():
         bag = tmp_path / f"bag-{kind}"
         with open(tmp_path / f"{kind}.log", "w") as log:
             procs[kind] = subprocess.Popen([str(bag) if a == "BAG" else a for a in command], stdout=log,
                                            stderr=subprocess.STDOUT, env=ros_environment(), start_new_session=True)
-    time.sleep(moment)
+    time.sleep(max(moment, 1.5 * ready))
     # SIGINT, SIGTERM, SIGINT 5 ms apart (a burst), then a late SIGTERM while the node shuts down
     for sig, pause in ((signal.SIGINT, 0.005), (signal.SIGTERM, 0.005), (signal.SIGINT, 0.3), (signal.SIGTERM, 0)):
         for proc in procs.values():
