@@ -1,10 +1,12 @@
 """Console scripts of the node executables (``ros2 run gpi_ros <executable>``).
 
-Each installs the stop-signal handler (:func:`gpi_ros.signals.stop_request`) before it imports
-numpy and rclpy, so a SIGINT or SIGTERM during the second of start-up also ends the process
-cleanly with exit code 0 instead of a ``KeyboardInterrupt`` traceback. Only a signal in the
-first ~0.1 s, while the interpreter itself starts (before this module runs), takes the default
-action: exit code -15 (SIGTERM) or 1 / -2 (SIGINT).
+Importing this module installs the stop-signal handler (:func:`gpi_ros.signals.stop_request`)
+before anything else of the package is imported (numpy, rclpy, even dataclasses), so a SIGINT or
+SIGTERM during the second of start-up also ends the process cleanly with exit code 0 instead of
+a ``KeyboardInterrupt`` traceback. Only a signal while the interpreter itself starts (before this
+module runs: ~0.1 s, longer on a loaded machine) takes the default action: exit code -15
+(SIGTERM) or 1 / -2 (SIGINT). Once the handler is in place, ``/proc/<pid>/status`` shows SIGTERM
+(bit 15) in ``SigCgt``; test/test_signal_bursts.py waits for that.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ import os
 import sys
 
 from gpi_ros.signals import stop_request  # noqa: I001 (first: before anything heavy is imported)
-from gpi_ros.process import NODE_MODULES
+
+stop_request()  # at import: the console script imports this module, then calls one of the functions below
 
 
 def _main(module: str) -> int:
@@ -53,7 +56,8 @@ def composed() -> int:
 
 
 if __name__ == "__main__":  # python -m gpi_ros.entry_points EXECUTABLE [ARGS ...] (gpi_ros.process.node_command)
-    stop_request()
+    from gpi_ros.process import NODE_MODULES
+
     if len(sys.argv) < 2 or sys.argv[1] not in NODE_MODULES:
         sys.exit(f"usage: python -m gpi_ros.entry_points {{{','.join(NODE_MODULES)}}} [ARGS ...]")
     _main(NODE_MODULES[sys.argv.pop(1)])

@@ -12,10 +12,12 @@ import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
+from gpi_ros.nodes import cdr
 from gpi_ros.nodes.common import STREAM_QOS
 from gpi_ros.process import ProcessGroup, local_ros_defaults
 from gpi_ros.services import call_service
@@ -33,8 +35,24 @@ class TakeoverTrial:
     stalled_before: int = 0  # fail-safe samples published before the kill (the live controller stalled)
 
 
+class _Seen(NamedTuple):
+    """The fields of one PlantState the measurements look at."""
+
+    seq: int
+    controller: str
+    flags: int
+    publish_time: float  # publish_stamp, s
+    u_applied: tuple[float, ...]
+
+
 class _Listener:
-    """A small node in its own context that keeps the latest states of one plant."""
+    """A small node in its own context that keeps the states of one plant.
+
+    The 1 kHz stream is drained in batches straight from the subscription (raw CDR, decoded by
+    :mod:`gpi_ros.nodes.cdr`) before every ``spin_once``: one executor round and one rosidl
+    conversion per sample fell behind the plant on a slow machine, the reader's 10 000-deep
+    queue then held states seconds old, and a wait for "the new controller drives" timed out.
+    """
 
     def __init__(self, ns: str) -> None:
         self.context = rclpy.Context()
@@ -43,15 +61,42 @@ class _Listener:
         self.node = rclpy.create_node("fault_probe", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.states: list[PlantState] = []
-        self.node.create_subscription(PlantState, f"{ns}/state", self.states.append, STREAM_QOS)
+        self.states: list[_Seen] = []
+        self._scanned = 0  # states already looked at by any_new
+        self.subscription = self.node.create_subscription(PlantState, f"{ns}/state", self._record, STREAM_QOS,
+                                                          raw=True)
+
+    def _record(self, data: bytes) -> None:
+        (_, _, _, seq, _, u, controller, _, _, flags, sec, nanosec, _, _, _) = cdr.PLANT_STATE.decode(data)
+        self.states.append(_Seen(seq, controller, flags, sec + 1e-9 * nanosec, tuple(u)))
+
+    def any_new(self, predicate) -> bool:
+        """Whether a state received since the last call (or :meth:`clear`) satisfies ``predicate``."""
+        new, self._scanned = self.states[self._scanned:], len(self.states)
+        return any(predicate(s) for s in new)
+
+    def clear(self) -> None:
+        """Forget the states received so far."""
+        self.states.clear()
+        self._scanned = 0
+
+    def drain(self) -> int:
+        """Take every state waiting in the subscription; returns how many."""
+        taken = 0
+        handle = self.subscription.handle
+        with handle:
+            while (message := handle.take_message(PlantState, True)) is not None:
+                self._record(message[0])
+                taken += 1
+        return taken
 
     def spin_until(self, condition, timeout: float, what: str) -> None:
         deadline = time.monotonic() + timeout
         while not condition():
             if time.monotonic() > deadline:
                 raise TimeoutError(f"timed out after {timeout:g} s waiting for {what}")
-            self.executor.spin_once(timeout_sec=0.01)
+            if not self.drain():
+                self.executor.spin_once(timeout_sec=0.01)
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -86,10 +131,14 @@ def measure_failsafe_takeover(trials: int, log_dir: Path, failsafe_timeout: floa
                                  request, timeout=20.0)
             if not reply.ok:
                 raise RuntimeError(f"select {name} refused: {reply.message}")
-            listener.states.clear()
-            listener.spin_until(lambda: any(s.controller == name and not s.flags & PlantState.FLAG_FAILSAFE
-                                            for s in listener.states[-50:]), 60.0, f"{name} driving")
-            listener.states.clear()
+            listener.clear()
+            try:
+                listener.spin_until(lambda: listener.any_new(lambda s: s.controller == name and
+                                                             not s.flags & PlantState.FLAG_FAILSAFE),
+                                    60.0, f"{name} driving")
+            except TimeoutError as exc:
+                raise TimeoutError(f"{exc}\n{_describe(listener, group)}") from None
+            listener.clear()
             killed_at = time.time()
             os.kill(controller.pid, signal.SIGKILL)
 
@@ -98,13 +147,13 @@ def measure_failsafe_takeover(trials: int, log_dir: Path, failsafe_timeout: floa
             # looked at once (a listener behind by thousands of states must not rescan them per message).
             seen = {"scanned": 0, "before": 0, "first": None}
 
-            def takeover() -> PlantState | None:
+            def takeover() -> _Seen | None:
                 states = listener.states
                 while seen["first"] is None and seen["scanned"] < len(states):
                     s = states[seen["scanned"]]
                     seen["scanned"] += 1
                     if s.flags & PlantState.FLAG_FAILSAFE:
-                        if _stamp(s.publish_stamp) >= killed_at:
+                        if s.publish_time >= killed_at:
                             seen["first"] = s
                         else:
                             seen["before"] += 1
@@ -112,9 +161,12 @@ def measure_failsafe_takeover(trials: int, log_dir: Path, failsafe_timeout: floa
 
             # (60 s: a listener slower than the plant's 1 kHz lags by up to its history, 10 000 samples,
             # and the post-kill samples stay queued behind them; the delay comes from the plant's stamps)
-            listener.spin_until(lambda: takeover() is not None, 60.0, "fail-safe after the kill")
+            try:
+                listener.spin_until(lambda: takeover() is not None, 60.0, "fail-safe after the kill")
+            except TimeoutError as exc:
+                raise TimeoutError(f"{exc}\n{_describe(listener, group)}") from None
             first = seen["first"]
-            results.append(TakeoverTrial(name, _stamp(first.publish_stamp) - killed_at, first.controller,
+            results.append(TakeoverTrial(name, first.publish_time - killed_at, first.controller,
                                          seen["before"]))
             controller.popen.wait(timeout=5.0)
     finally:
@@ -123,8 +175,14 @@ def measure_failsafe_takeover(trials: int, log_dir: Path, failsafe_timeout: floa
     return results
 
 
-def _stamp(stamp) -> float:
-    return stamp.sec + 1e-9 * stamp.nanosec
+def _describe(listener: _Listener, group: ProcessGroup, tail: int = 3000) -> str:
+    """What a timed-out wait saw: the last states (source, flags) and each process's state and log tail."""
+    recent = [(s.controller, s.flags) for s in listener.states[-5:]]
+    lines = [f"listener: {len(listener.states)} states since the last clear, the last: {recent}"]
+    for p in group.processes:
+        status = "running" if p.running() else f"exited {p.popen.returncode}"
+        lines.append(f"--- {p.name} (pid {p.pid}, {status}) ---\n{p.log()[-tail:]}")
+    return "\n".join(lines)
 
 
 def measure_shutdown(executable: str, sig: int, log_dir: Path, args: list[str] | None = None) -> tuple[float, int]:
@@ -199,7 +257,7 @@ def exercise_bad_inputs(log_dir: Path) -> list[tuple[str, str]]:
         publisher = listener.node.create_publisher(ForceCommand, f"{ns}/command", STREAM_QOS)
         for u in ([math.nan], [1.0, 2.0]):
             publisher.publish(ForceCommand(source="gpi", state_seq=0, u=u))
-        listener.states.clear()
+        listener.clear()
         listener.spin_until(lambda: len(listener.states) > 50, 10.0, "states after bad commands")
         finite = all(all(math.isfinite(v) for v in s.u_applied) and len(s.u_applied) == 1 for s in listener.states)
         rows.append(("ForceCommand with u = [NaN] and u of length 2",

@@ -37,7 +37,6 @@ from typing import Callable
 import numpy as np
 import rclpy
 
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -46,6 +45,7 @@ from rosgraph_msgs.msg import Clock
 from gpi_ros.core.errors import ConfigError
 from gpi_ros.core.sensor import SensorModel
 from gpi_ros.nodes.executors import ResilientSpinner
+from gpi_ros.nodes.publish import GuardedPublisher
 from gpi_ros.nodes.common import (flat_matrix, declare_stream_qos, LATCHED_QOS, RECORDED_EVERY, RECORDED_SUFFIX, accepted,
                                   declare, declare_cost, declare_plant, rejected, spin, from_time, to_time)
 from gpi_ros.core.validation import as_vector, positive
@@ -199,7 +199,6 @@ class PlantSimNode(Node):
                               "(seeded, deterministic per sample)", read_only=True),
             seed=declare(self, "sensor.seed", 0, "seed of the sensor model", read_only=True))
         self.dropped = 0
-        self.publish_failures = 0  # states the middleware refused to publish (counted, logged, the loop goes on)
         self._cost_since_published = 0.0
         self.sim = PlantSimulator(plant, as_vector(x0, "x0", plant.n), rate, Q, R, selected=selected,
                                   failsafe_gain=(flat_matrix(gain, "failsafe.gain", plant.m, plant.n) if gain
@@ -210,6 +209,7 @@ class PlantSimNode(Node):
 
         qos = declare_stream_qos(self)
         self.state_pub = self.create_publisher(PlantState, "state", qos)
+        self.state_out = GuardedPublisher(self.state_pub, self.get_logger(), "state")  # a refusal loses one sample
         self.params_pub = self.create_publisher(PlantParams, "plant_params", LATCHED_QOS)
         self.clock_pub = self.create_publisher(Clock, "/clock", 10) if self.mode == "lockstep" and publish_clock \
             else None
@@ -349,9 +349,9 @@ class PlantSimNode(Node):
         if self.duration > 0 and self.sim.seq + 1 >= round(self.duration * self.sim.rate_hz):
             self._finished = True
             stats = self.timing.summary(self.sim.dt, self.sim.missed_periods, self.overruns, self.skipped)
-            if self.publish_failures:
-                stats["publish_failures"] = self.publish_failures
-                stats["text"] += f"; {self.publish_failures} states failed to publish (lost)"
+            if self.state_out.refused:
+                stats["publish_failures"] = self.state_out.refused
+                stats["text"] += f"; {self.state_out.refused} states refused by the middleware (lost)"
             if self.recorded_sub is not None:
                 stats["recorder_waits"] = self._recorder_waits
                 stats["recorder_wait_s"] = round(self._recorder_wait_s, 3)
@@ -401,13 +401,7 @@ class PlantSimNode(Node):
                                 sample.command_latency, sample.command_on_time, sample.missed_periods)
         self.sim.mark_published(now)
         self._published_mono = time.monotonic()
-        try:
-            self.state_pub.publish(data)
-        except RCLError as error:  # (seen once under load after a subscriber was SIGKILLed: the plant died)
-            self.publish_failures += 1
-            if self.publish_failures == 1 or self.publish_failures % 1000 == 0:
-                self.get_logger().error(f"state seq {sample.seq} not published ({error}); "
-                                        f"{self.publish_failures} failed so far: the run goes on, they are lost")
+        if not self.state_out.publish(data, sample.seq):
             return False
         self.timing.record(self._published_mono, sample.command_latency, sample.seq)
         return True

@@ -27,24 +27,38 @@ from gpi_ros.stack import build_stack
 
 ROOT = Path(__file__).resolve().parents[1]
 LIB = Path(sys.prefix) / "lib" / "gpi_ros"
-#: seconds after the start at which a burst begins: interpreter start-up / imports, node
-#: construction and DDS discovery, spinning (measured start-up to spinning ~1-2 s here). A signal
-#: before the interpreter has run the entry point takes the default action (entry_points docstring):
-#: a moment is never earlier than 1.5 x the machine's measured time to that point (_handler_ready_s;
-#: on a slow CI machine it exceeded 0.3 s and three nodes ended -15)
+#: seconds after the start at which a burst begins: imports, node construction and DDS discovery,
+#: spinning (measured start-up to spinning ~1-2 s here). A signal before the interpreter has run the
+#: entry point takes the default action (entry_points docstring), so a burst never comes before every
+#: process shows its SIGTERM handler in /proc/<pid>/status (a lone start takes ~0.1 s; five at once
+#: on a slow CI machine took over 0.3 s and three nodes ended -15)
 MOMENTS = (0.3, 0.8, 3.0)
 ABORT_MARKERS = ("terminate called", "Traceback", "error_already_set", "core dumped")
 
 
-def _handler_ready_s() -> float:
-    """Seconds from exec to the stop-signal handler on this machine: an interpreter importing
-    gpi_ros.signals, as the console scripts do first (the slowest of three)."""
-    times = []
-    for _ in range(3):
-        start = time.monotonic()
-        subprocess.run([sys.executable, "-c", "import gpi_ros.signals"], check=True, env=ros_environment())
-        times.append(time.monotonic() - start)
-    return max(times)
+def _catches_sigterm(pid: int) -> bool:
+    """Whether the process has a handler for SIGTERM (bit 15 - 1 of SigCgt in /proc/<pid>/status)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return False
+    caught = next(int(line.split()[1], 16) for line in status.splitlines() if line.startswith("SigCgt:"))
+    return bool(caught >> (signal.SIGTERM - 1) & 1)
+
+
+def _wait_for_handlers(procs: dict[str, subprocess.Popen], tmp_path: Path, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    waiting = dict(procs)
+    while waiting:
+        for kind, proc in list(waiting.items()):
+            if proc.poll() is not None:
+                pytest.fail(f"{kind} exited ({proc.returncode}) before any signal:\n"
+                            f"{(tmp_path / f'{kind}.log').read_text(errors='replace')[-1500:]}")
+            if _catches_sigterm(proc.pid):
+                del waiting[kind]
+        if waiting and time.monotonic() > deadline:
+            pytest.fail(f"no SIGTERM handler after {timeout:g} s in: {', '.join(waiting)}")
+        time.sleep(0.005)
 
 
 def _commands(tmp_path: Path) -> dict[str, list[str]]:
@@ -64,14 +78,15 @@ def _commands(tmp_path: Path) -> dict[str, list[str]]:
 @pytest.mark.skipif(not (LIB / "plant_sim").exists(), reason=f"{LIB} missing: run make bootstrap")
 @pytest.mark.parametrize("moment", MOMENTS)
 def test_signal_bursts_end_every_node_cleanly(tmp_path, moment):
-    ready = _handler_ready_s()
     procs = {}
+    started = time.monotonic()
     for kind, command in _commands(tmp_path).items():
         bag = tmp_path / f"bag-{kind}"
         with open(tmp_path / f"{kind}.log", "w") as log:
             procs[kind] = subprocess.Popen([str(bag) if a == "BAG" else a for a in command], stdout=log,
                                            stderr=subprocess.STDOUT, env=ros_environment(), start_new_session=True)
-    time.sleep(max(moment, 1.5 * ready))
+    _wait_for_handlers(procs, tmp_path)
+    time.sleep(max(0.0, started + moment - time.monotonic()))
     # SIGINT, SIGTERM, SIGINT 5 ms apart (a burst), then a late SIGTERM while the node shuts down
     for sig, pause in ((signal.SIGINT, 0.005), (signal.SIGTERM, 0.005), (signal.SIGINT, 0.3), (signal.SIGTERM, 0)):
         for proc in procs.values():
@@ -93,3 +108,19 @@ def test_signal_bursts_end_every_node_cleanly(tmp_path, moment):
             assert (tmp_path / "bag-recorder" / "metadata.yaml").exists()
             bag_info(tmp_path / "bag-recorder")
     assert not failures, "\n\n".join(failures)
+
+
+def test_console_scripts_catch_stop_signals_before_importing_anything_heavy():
+    # the handler is in place as soon as the console script has imported gpi_ros.entry_points, and
+    # that import loads nothing else (before the fix, gpi_ros.process with dataclasses and typing came
+    # first, and a SIGTERM during that import killed plant_sim with -15)
+    probe = ("import sys, signal; before = set(sys.modules); import gpi_ros.entry_points; "
+             "from gpi_ros.signals import StopRequest; "
+             "print(isinstance(signal.getsignal(signal.SIGTERM), StopRequest), "
+             "isinstance(signal.getsignal(signal.SIGINT), StopRequest), "
+             "sorted(set(sys.modules) - before))")
+    out = subprocess.run([sys.executable, "-c", probe], check=True, capture_output=True, text=True,
+                         env=ros_environment()).stdout.split(" ", 2)
+    assert out[:2] == ["True", "True"]
+    loaded = eval(out[2])  # the modules the import added
+    assert set(loaded) <= {"gpi_ros", "gpi_ros.signals", "gpi_ros.entry_points", "__future__"}, loaded

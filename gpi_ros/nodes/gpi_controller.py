@@ -37,6 +37,7 @@ from gpi_ros.core.probing import ProbingConfig
 from gpi_ros.core.scenario import make_adaptive_lqr, make_gpi_learner, make_offpolicy_learner
 from gpi_ros.nodes import cdr
 from gpi_ros.nodes.backlog import StateBacklog
+from gpi_ros.nodes.publish import GuardedPublisher
 from gpi_ros.nodes.common import (declare_state_qos, declare_stream_qos, STATUS_QOS, accepted, declare, declare_cost, flat_matrix,
                                   rejected, spin)
 from gpi_ros_interfaces.msg import ForceCommand, GpiStatus, PlantState
@@ -164,6 +165,7 @@ class GpiControllerNode(Node):
 
         qos = declare_stream_qos(self)
         self.command_pub = self.create_publisher(ForceCommand, "command", qos)
+        self.command_out = GuardedPublisher(self.command_pub, self.get_logger(), "command")  # a refusal loses one
         self.status_pub = self.create_publisher(GpiStatus, "gpi_status", STATUS_QOS)
         # raw CDR both ways (gpi_ros.nodes.cdr): no rosidl conversion per sample
         state_sub = self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos), raw=True)
@@ -292,7 +294,7 @@ class GpiControllerNode(Node):
         return u_next
 
     def _publish_command(self, msg: cdr.StateView, u: np.ndarray) -> None:
-        self.command_pub.publish(cdr.encode_command(msg.stamp, msg.seq, u.tolist(), self.name))
+        self.command_out.publish(cdr.encode_command(msg.stamp, msg.seq, u.tolist(), self.name), msg.seq)
 
     def _learn(self, msgs: list[cdr.StateView]) -> list[tuple[cdr.StateView, LearnerEvent]]:
         """Feed consecutive samples to the learner; its events, each with the sample it came from.
@@ -367,6 +369,8 @@ class GpiControllerNode(Node):
                 self.get_logger().info(f"{self.name}: {self.answered_before_deciding} decision samples of the realtime "
                                        f"plant answered before deciding, {self.corrected} of them corrected after")
             self.backlog.report(self.get_logger(), self.name)
+            if self.command_out.refused:
+                self.get_logger().warning(f"{self.name}: {self.command_out.report()}")
         super().destroy_node()
 
     def _publish_status(self, state: cdr.StateView, kind: str, event: LearnerEvent | None) -> None:

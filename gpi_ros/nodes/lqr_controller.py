@@ -18,6 +18,7 @@ from gpi_ros.core.controllers import LinearFeedback
 from gpi_ros.core.lqr import lqr
 from gpi_ros.nodes import cdr
 from gpi_ros.nodes.backlog import StateBacklog
+from gpi_ros.nodes.publish import GuardedPublisher
 from gpi_ros.nodes.common import declare_state_qos, declare_stream_qos, declare, declare_cost, declare_plant, flat_matrix, spin
 from gpi_ros.core.errors import ConfigError
 from gpi_ros_interfaces.msg import ForceCommand, PlantState
@@ -46,6 +47,7 @@ class LqrControllerNode(Node):
         self.n, self.m = plant.n, plant.m
         qos = declare_stream_qos(self)
         self.command_pub = self.create_publisher(ForceCommand, "command", qos)
+        self.command_out = GuardedPublisher(self.command_pub, self.get_logger(), "command")  # a refusal loses one
         # raw CDR both ways (gpi_ros.nodes.cdr): no rosidl conversion per sample
         state_sub = self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos), raw=True)
         self.backlog = StateBacklog(state_sub)  # behind the plant: answer the newest sample only
@@ -69,10 +71,12 @@ class LqrControllerNode(Node):
                                       f"got {x.shape[0]}", throttle_duration_sec=1.0)
             return
         u = self.controller.act(msg.t, x).tolist()
-        self.command_pub.publish(cdr.encode_command(msg.stamp, msg.seq, u, self.name))
+        self.command_out.publish(cdr.encode_command(msg.stamp, msg.seq, u, self.name), msg.seq)
 
     def destroy_node(self) -> None:
         self.backlog.report(self.get_logger(), self.name)
+        if self.command_out.refused:
+            self.get_logger().warning(f"{self.name}: {self.command_out.report()}")
         super().destroy_node()
 
 
