@@ -3,6 +3,8 @@
 Truth: ``numpy.linalg.lstsq`` / ``pinv`` (SVD) and ``numpy.linalg.cond`` on systems whose
 singular values are set by construction (cond 1 ... 1e12), rank-deficient, square,
 underdetermined and all-zero ones; both paths of the solver (QR for full rank, SVD otherwise).
+``solve`` (cond bracketed, computed on demand) against ``least_squares`` (bit for bit) and the
+bracket against the singular values.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gpi_ros.core.least_squares import _svd_least_squares, least_squares
+from gpi_ros.core.least_squares import _svd_least_squares, describe_cond, least_squares, solve
 
 
 def _system(rows: int, cols: int, cond: float, rank: int | None = None, seed: int = 0):
@@ -79,3 +81,42 @@ def test_a_compressed_system_keeps_the_cut_off_of_the_rows_it_stands_for():
     W, cond, rank = least_squares(A, b, rows=1000)
     assert rank == 4
     np.testing.assert_allclose(W, np.linalg.pinv(A, rcond=1000 * np.finfo(float).eps) @ b, rtol=1e-8)
+
+
+SHAPES = [(30, 10, 1.0, None), (157, 78, 1e4, None), (157, 78, 1e7, None), (168, 90, 9.99e7, None),
+          (168, 90, 1.01e8, None), (157, 78, 1e10, None), (120, 45, 1e13, None), (30, 10, 10.0, 7),
+          (10, 30, 10.0, None), (12, 12, 10.0, 5), (5, 3, 10.0, 0)]
+
+
+@pytest.mark.parametrize("rows,cols,cond,rank", SHAPES)
+def test_solve_is_least_squares_with_a_rigorous_bracket_of_cond(rows, cols, cond, rank):
+    for seed in range(3):
+        A, b = _system(rows, cols, cond, rank=rank, seed=seed)
+        W, c, r = least_squares(A, b)
+        fit = solve(A, b)
+        np.testing.assert_array_equal(fit.W, W)  # the same LAPACK calls: bit for bit
+        assert fit.rank == r
+        low, high = fit.low, fit.high
+        assert low <= c * (1 + 1e-9) and c <= high * (1 + 1e-9), (low, c, high)
+        # the comparison with any limit is the exact one, also right at the bracket's ends and at cond
+        for limit in (0.5 * low, low, 0.999 * c, c, 1.001 * c, high, 2.0 * high, 1e8):
+            assert fit.cond_over(limit) == (c > limit), (limit, low, c, high)
+        assert fit.cond == c
+
+
+def test_the_bracket_is_tight_on_ill_conditioned_systems():
+    # what makes the bracket worth it: it decides a comparison unless cond_max is within a small factor
+    for seed in range(5):
+        A, b = _system(157, 78, 1e9, seed=seed)
+        fit = solve(A, b)
+        exact = np.linalg.cond(A)
+        assert exact / fit.low < 3 and fit.high / exact < 10, (fit.low, exact, fit.high)
+
+
+def test_a_refusal_text_gives_the_value_or_the_bracket():
+    A, b = _system(157, 78, 1e10)
+    fit = solve(A, b)
+    assert fit.cond_over(1e8) and not fit.cond_known  # decided by the bracket: no singular values
+    assert describe_cond("cond(Phi)", fit) == f"cond(Phi) >= {fit.low:.3g}" and fit.low > 1e8
+    exact = fit.cond
+    assert describe_cond("cond(Phi)", fit) == f"cond(Phi) = {exact:.3g}"

@@ -14,7 +14,8 @@ from gpi_ros.core.events import RESTART, UPDATE
 from gpi_ros.core.gpi import GpiLearner
 from gpi_ros.core.least_squares import least_squares
 from gpi_ros.core.offpolicy import OffPolicyLearner
-from gpi_ros.core.row_factor import RowFactors
+from gpi_ros.core.basis import QuadraticBasis
+from gpi_ros.core.row_factor import RowFactors, vech_units
 from gpi_ros.core.runner import run_scenario
 from gpi_ros.core.scenario import load_scenario
 from gpi_ros.core.windowing import cumulative_by_group
@@ -62,6 +63,26 @@ def test_factor_of_the_newest_rows_is_their_triangle(block, anchored):
     _check(factors.of_newest(48), np.vstack((rows[-47:], rows[:1])), np.r_[groups[-47:], 5], anchored)
 
 
+def test_worth_it_only_from_as_many_rows_as_columns():
+    factors = RowFactors(5, span=100, anchored=False, block=2)
+    rng = np.random.default_rng(3)
+    for r in range(12):
+        factors.append(rng.standard_normal(5), group=0)
+    assert factors.worth_it(4) is None                     # fewer rows than columns: solve them as they are
+    assert factors.worth_it(12).rows == factors.of_newest(12).rows == 12
+
+
+def test_vech_units_rebuild_the_symmetric_matrix_in_the_quadratic_basis_order():
+    n = 4
+    rng = np.random.default_rng(5)
+    S = rng.standard_normal((n, n))
+    S = S + S.T
+    (i, j), U = vech_units(n)
+    assert np.allclose(np.tensordot(S[i, j], U, axes=1), S)
+    basis = QuadraticBasis(n)
+    assert np.array_equal(i, basis.rows) and np.array_equal(j, basis.cols)
+
+
 def test_prepared_merge_is_the_same_factor_and_cached():
     rng = np.random.default_rng(1)
     rows, groups = _stream(rng, [10, 10, 10, 4], 6)
@@ -74,6 +95,30 @@ def test_prepared_merge_is_the_same_factor_and_cached():
     factors.append(rows[-1], int(groups[-1]))  # the open window grows: the prepared merge still serves
     _check(factors.of_newest(35), np.vstack((rows, rows[-1])), np.r_[groups, groups[-1]])
     assert len(factors._merged) == 1
+
+
+@pytest.mark.parametrize("prepared_after", [0, 1, 5])
+def test_a_prepared_start_follows_the_open_window_without_a_merge(monkeypatch, prepared_after):
+    # prepared when the open window has 0, 1 or 5 rows, then 9 more rows come (blocks of 4 and rows
+    # pending): every factor from the prepared start is the triangle of its rows, and none is a merge
+    rng = np.random.default_rng(2)
+    rows, groups = _stream(rng, [10, 10, 14], 6)
+    factors = RowFactors(6, span=40, anchored=True, block=4)
+    upto = 20 + prepared_after
+    for row, group in zip(rows[:upto], groups[:upto]):
+        factors.append(row, int(group))
+    if prepared_after == 0:  # the window's first row comes after the prepare: prepare at its first row
+        factors.append(rows[upto], int(groups[upto]))
+        upto += 1
+    factors.prepare(5)
+    assert 5 in factors._segments[-1].followers
+    import gpi_ros.core.row_factor as module
+    merges = []
+    monkeypatch.setattr(module, "merge", lambda *a: merges.append(a) or pytest.fail("merged"))
+    for k in range(upto, rows.shape[0]):
+        factors.append(rows[k], int(groups[k]))
+        _check(factors.of_newest(k + 1 - 5), rows[5 : k + 1], groups[5 : k + 1])
+    assert not merges
 
 
 def test_restart_keeps_the_kept_rows_anchored_from_their_first():

@@ -90,9 +90,9 @@ from scipy.linalg import lapack
 from .basis import Basis, QuadraticBasis
 from .errors import ConfigError
 from .events import HALT, REJECTED, RESTART, UPDATE, LearnerEvent
-from .least_squares import least_squares
+from .least_squares import Solution, describe_cond, least_squares, solve
 from .probing import ProbingConfig
-from .row_factor import RowFactor, RowFactors
+from .row_factor import RowFactor, RowFactors, vech_units
 from .validation import as_matrix, as_vector, check_pd, check_psd, choice, integer, positive
 from .detection import ChangeDetector
 from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
@@ -373,13 +373,9 @@ class GpiLearner(WindowedLearner):
         self._factors = (RowFactors(2 * L + 1, span=self._learn_rows, anchored=self.config.anchored)
                          if self._linear and self.config.mode == "robust" else None)
         if self._linear:
-            i, j = np.triu_indices(n)
-            self._vech = (i, j)
-            U = np.zeros((i.size, n, n))
-            U[np.arange(i.size), i, j] = U[np.arange(i.size), j, i] = 1.0
-            self._vech_units = U                   # I_xx = Σ_k vech(I_xx)_k U_k
+            self._vech, self._vech_units = vech_units(n)  # I_xx = Σ_k vech(I_xx)_k U_k
         self._prev_D: np.ndarray | None = None  # D(x_prev), cached between batches
-        self._last_cond = float("nan")
+        self._last_fit: Solution | None = None  # the first fit of the last sweep sequence (its cond is reported)
         self._own_rows_of: np.ndarray | None = None  # weights the stored phi_own/psi_own rows are for
         self.iteration = 0
         self.weights = self.W0.copy()          # policy weights: u = -½R⁻¹D(x)'W
@@ -509,8 +505,7 @@ class GpiLearner(WindowedLearner):
         are at least as many as its columns (fewer rows are cheaper solved as they are)."""
         if self._factors is None:
             return None
-        rows = min(recent, self._stats.count)
-        return self._factors.of_newest(rows) if rows >= self._factors.columns else None
+        return self._factors.worth_it(min(recent, self._stats.count))
 
     def _factored_rows(self, factor: RowFactor, E: np.ndarray) -> _System:
         """``(R G_Φ(E), R g_Ψ(E))``: the rows of :func:`_gpi_rows` for ``E`` compressed to ``2L + 1``
@@ -707,7 +702,7 @@ class GpiLearner(WindowedLearner):
             problem = f"sweeps stopped after {sweeps}: {problem}"
         excitation = excitation or _IMPLAUSIBLE in problem  # (poorly excited fits are noise too)
         if accepted is None:
-            cond = self._last_cond
+            cond = float("nan") if self._last_fit is None else self._last_fit.cond
             if excitation:
                 self._not_excited(t, self.R)
             note = "" if self.learning else " (learning done: the gain stays; detection goes on)"
@@ -718,19 +713,19 @@ class GpiLearner(WindowedLearner):
         return [self._apply_update(t, accepted, problem, sweeps, r, normalized)]
 
     def _sweep_fit(self, E: np.ndarray, first_rows: _System | None, recent: int
-                   ) -> tuple[tuple[np.ndarray, np.ndarray, float] | None, str, int, bool]:
+                   ) -> tuple[tuple[np.ndarray, np.ndarray, Solution] | None, str, int, bool]:
         """Rule 4: fit, improve and re-evaluate on the same rows (the ``recent`` newest).
 
         Returns ``(accepted, problem, sweeps, excitation)``: the last accepted
-        ``(W, E, cond)`` (None if the first fit was refused), why the sweeps stopped, how many
+        ``(W, E, solution)`` (None if the first fit was refused), why the sweeps stopped, how many
         were accepted, and whether the first fit was refused for lack of excitation.
         """
         c = self.config
-        accepted: tuple[np.ndarray, np.ndarray, float] | None = None
+        accepted: tuple[np.ndarray, np.ndarray, Solution] | None = None
         problem = ""
         sweeps = 0
         excitation = False
-        self._last_cond = float("nan")
+        self._last_fit = None
         parts = None
         factor = self._factor_of(recent)
         for sweep in range(c.sweeps):
@@ -743,9 +738,9 @@ class GpiLearner(WindowedLearner):
                 system = _System(*self._rows_from(parts, E))
             else:
                 system = _System(*_gpi_rows(self._stats, E, recent=recent, anchored=c.anchored, dd=self._dd))
-            W, cond, problem = self._fit(system)
+            W, fit, problem = self._fit(system)
             if sweep == 0:
-                self._last_cond = cond
+                self._last_fit = fit
                 excitation = problem.endswith(_NOT_EXCITED)
             if not problem:
                 problem = self._implausible(W, None if accepted is None else accepted[0], gain=False)
@@ -753,7 +748,7 @@ class GpiLearner(WindowedLearner):
                 break
             sweeps += 1
             converged = accepted is not None and _norm(W - accepted[0]) <= c.sweep_tol * _norm(W)
-            accepted = (W, E, cond)
+            accepted = (W, E, fit)
             if converged:
                 break
             E = W
@@ -763,9 +758,10 @@ class GpiLearner(WindowedLearner):
                 return None, implausible, 0, excitation
         return accepted, problem, sweeps, excitation
 
-    def _apply_update(self, t: float, accepted: tuple[np.ndarray, np.ndarray, float], problem: str, sweeps: int,
+    def _apply_update(self, t: float, accepted: tuple[np.ndarray, np.ndarray, Solution], problem: str, sweeps: int,
                       r: float, normalized: float, prefix: str = "") -> LearnerEvent:
-        self.weights, self._value_of, cond = accepted  # (fresh arrays, never changed in place)
+        self.weights, self._value_of, fit = accepted  # (fresh arrays, never changed in place)
+        cond = fit.cond
         self.iteration += 1
         self._detector.reset()
         self._set_gain()
@@ -774,23 +770,28 @@ class GpiLearner(WindowedLearner):
         return self._event(t, UPDATE, f"{prefix}fitted {sweeps} sweep(s), cond(Phi) = {cond:.3g}{note}", r,
                            normalized, cond, sweeps=sweeps)
 
-    def _fit(self, system: _System) -> tuple[np.ndarray, float, str]:
-        """Least squares ``W = Φ̂⁺Ψ̂`` (eq. 27) with the robust acceptance checks (rule 3)."""
+    def _fit(self, system: _System) -> tuple[np.ndarray, Solution | None, str]:
+        """Least squares ``W = Φ̂⁺Ψ̂`` (eq. 27) with the robust acceptance checks (rule 3).
+
+        Returns ``(W, solution, problem)`` (``solution`` None when the data were refused before the
+        solve); ``cond(Φ̂)`` is compared with ``cond_max`` by its bracket where that decides
+        (:func:`gpi_ros.core.least_squares.solve`), and a refusal's text then gives the bracket's lower end."""
         c = self.config
         Phi, Psi = system.Phi, system.Psi
         total = float(Psi.sum()) if system.total is None else system.total
         if not (math.isfinite(total) and _finite(Phi) and _finite(Psi)):
-            return self.weights, float("nan"), "non-finite data"
+            return self.weights, None, "non-finite data"
         if total < c.min_window_cost:
-            return self.weights, float("nan"), f"window cost {total:.3g} < min_window_cost = {c.min_window_cost:g}"
-        W, cond, rank = least_squares(Phi, Psi, rows=system.rows)
-        if rank < self.L or cond > c.cond_max:
-            return W, cond, f"cond(Phi) = {cond:.3g} > cond_max = {c.cond_max:g}{_NOT_EXCITED}"
+            return self.weights, None, f"window cost {total:.3g} < min_window_cost = {c.min_window_cost:g}"
+        fit = solve(Phi, Psi, rows=system.rows)
+        W = fit.W
+        if fit.rank < self.L or fit.cond_over(c.cond_max):
+            return W, fit, f"{describe_cond('cond(Phi)', fit)} > cond_max = {c.cond_max:g}{_NOT_EXCITED}"
         if not _finite(W):
-            return W, cond, "non-finite weights"
+            return W, fit, "non-finite weights"
         if not self._positive_definite(W):
-            return W, cond, "value estimate not positive definite (evaluated policy not stabilizing)"
-        return W, cond, ""
+            return W, fit, "value estimate not positive definite (evaluated policy not stabilizing)"
+        return W, fit, ""
 
     def _implausible(self, W: np.ndarray, W_previous: np.ndarray | None, gain: bool = True) -> str:
         """Rule 3, continued: fits that exact data cannot produce (linear-quadratic case).

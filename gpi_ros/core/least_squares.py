@@ -1,4 +1,4 @@
-"""The learners' least squares ``W = Φ̂⁺Ψ̂`` (eq. 27) with ``cond(Φ̂)`` and the numerical rank.
+r"""The learners' least squares ``W = Φ̂⁺Ψ̂`` (eq. 27) with ``cond(Φ̂)`` and the numerical rank.
 
 Both model-free learners solve one such system per sweep (GPI) or policy iteration (off-policy),
 and refuse it when the rank is short or ``cond(Φ̂) > cond_max``. The condition number needs the
@@ -14,14 +14,152 @@ Rank-deficient, underdetermined or non-finite systems go to the SVD solver ``dge
 as before (minimum-norm solution with numpy.linalg.pinv's cut-off; a LinAlgError when LAPACK
 fails). Measured (bench/core.py item 5): 936 x 78 in 1.21 ms against 1.73 ms for
 ``numpy.linalg.lstsq`` in the same run (docs/suite.md, Scale).
+
+The singular values of ``R`` are the most expensive step (0.35 ms of a 0.55 ms solve at
+``L = 78``), and a learner needs ``cond(Φ̂)`` mostly to compare it with ``cond_max``.
+:func:`solve` therefore brackets it first with rigorous bounds from ``R`` and its explicit inverse
+(LAPACK ``dtrtri``, ``L³/3`` flops):
+
+.. math::
+    \underline{\|M\|} \le \|M\|_2 \le \|M\|_F,
+    \qquad \underline{κ} = \underline{\|R\|}\,\underline{\|R^{-1}\|} \le κ_2(R)
+    \le \overline{\|R\|}\,\overline{\|R^{-1}\|} = \overline{κ}
+
+with ``‖M‖`` from below by two power steps (``‖Mv‖ ≤ ‖M‖₂`` for every unit ``v``). On the
+suite's 6-mass chain the bracket is tight (``κ̄/κ`` median 1.5, at most 15; ``κ/κ̲`` median 1.0,
+at most 2.8) and decides 95 % of the comparisons with ``cond_max``; :meth:`Solution.cond_over`
+computes the singular values only when ``cond_max`` falls inside it (with a 0.1 % margin for the
+rounding of ``R⁻¹``), and :attr:`Solution.cond` when the value is reported. The rank test and the
+solution are those of :func:`least_squares`: the bracket decides the rank only where it is
+certain, the singular values decide the rest, so every decision and every solution is the same.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy.linalg import lapack
 
 _EPS = float(np.finfo(float).eps)
+#: a bound decides a comparison only this far from the limit (R⁻¹ carries rounding of order κ eps)
+_MARGIN = 1.001
+#: power steps of the lower norm bounds
+_POWER_STEPS = 2
+
+
+class Solution:
+    """A least-squares solution whose ``cond(Φ̂)`` is computed when it is needed (module docstring).
+
+    Attributes
+    ----------
+    W : numpy.ndarray
+        The solution (as :func:`least_squares` gives it).
+    rank : int
+        The numerical rank (numpy.linalg.pinv's cut-off).
+    low, high : float
+        A bracket ``low <= cond(Φ̂) <= high`` (both ``cond`` once it is known).
+    """
+
+    __slots__ = ("W", "rank", "low", "high", "_R", "_cond")
+
+    def __init__(self, W: np.ndarray, rank: int, cond: float | None, R: np.ndarray | None = None,
+                 low: float = 0.0, high: float = math.inf) -> None:
+        self.W, self.rank, self._R, self._cond = W, rank, R, cond
+        self.low, self.high = (cond, cond) if cond is not None else (low, high)
+
+    @property
+    def cond_known(self) -> bool:
+        """Whether ``cond`` is computed already (reading it costs nothing more)."""
+        return self._cond is not None
+
+    @property
+    def cond(self) -> float:
+        """``cond(Φ̂)``: the ratio of the extreme singular values (computed on the first use)."""
+        if self._cond is None:
+            _, svals, _, info = lapack.dgesdd(self._R, compute_uv=0)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"singular values of R: LAPACK dgesdd info = {info}")
+            self._cond = float(svals[0] / svals[-1]) if svals[-1] > 0 else math.inf
+            self.low = self.high = self._cond
+        return self._cond
+
+    def cond_over(self, limit: float) -> bool:
+        """``cond(Φ̂) > limit``, from the bracket where it decides, else from the singular values."""
+        if self._cond is None:
+            if self.high * _MARGIN <= limit:
+                return False
+            if self.low >= limit * _MARGIN:
+                return True
+        return self.cond > limit
+
+
+def describe_cond(name: str, solution: Solution) -> str:
+    """``"name = value"`` when ``cond`` is computed, else ``"name >= low"`` (the bracket's lower end:
+    a refusal decided by the bracket does not pay for the singular values to say how far over it is)."""
+    if solution.cond_known:
+        return f"{name} = {solution.cond:.3g}"
+    return f"{name} >= {solution.low:.3g}"
+
+
+def _norm_bounds(M: np.ndarray) -> tuple[float, float]:
+    """``(lower, upper)`` bounds of ``‖M‖₂``: power steps from below, the Frobenius norm above."""
+    flat = M.ravel()
+    with np.errstate(over="ignore", invalid="ignore"):
+        upper = math.sqrt(float(flat @ flat))
+    lower = 0.0
+    with np.errstate(over="ignore", invalid="ignore"):  # (R⁻¹ of a nearly singular R: inf/NaN bound nothing)
+        v = M.T @ M.sum(axis=1)  # (M'M 1: a start that a dominant singular direction rarely misses)
+        for _ in range(_POWER_STEPS):
+            size = math.sqrt(float(v @ v))
+            if not 0.0 < size < math.inf:
+                break
+            w = M @ v
+            lower = max(lower, math.sqrt(float(w @ w)) / size)
+            v = M.T @ w
+    return (lower if math.isfinite(lower) else 0.0), upper
+
+
+def _cond_bracket(R: np.ndarray) -> tuple[float, float]:
+    """``(low, high)`` with ``low <= cond(R) <= high`` for an upper triangular ``R`` (module docstring);
+    ``(0, inf)`` when ``R⁻¹`` does not exist or is not finite."""
+    inverse, info = lapack.dtrtri(R)
+    if info != 0:
+        return 0.0, math.inf
+    (r_low, r_high), (i_low, i_high) = _norm_bounds(R), _norm_bounds(inverse)
+    low, high = r_low * i_low, r_high * i_high
+    return (low, high) if math.isfinite(high) else (0.0, math.inf)
+
+
+def solve(Phi: np.ndarray, Psi: np.ndarray, rows: int | None = None, bracket: bool = True) -> Solution:
+    """:func:`least_squares` with ``cond(Φ̂)`` bracketed and computed only on demand (module docstring).
+
+    The same solution and rank as :func:`least_squares` (which is this with ``bracket`` False: the
+    singular values at once); raises as it does.
+    """
+    given, L = Phi.shape
+    rows = given if rows is None else max(int(rows), given)
+    if given >= L > 0:
+        augmented = np.empty((given, L + 1), order="F")
+        augmented[:, :L] = Phi
+        augmented[:, L] = Psi
+        qr, _, _, info = lapack.dgeqrf(augmented, overwrite_a=1)
+        if info == 0:
+            R, top = np.triu(qr[:L, :L]), qr[:L, L]
+            low, high = _cond_bracket(R) if bracket else (0.0, math.inf)
+            full_rank_below = 1.0 / (max(rows, L) * _EPS)  # the cut-off: full rank iff cond < this
+            if high * _MARGIN <= full_rank_below:  # certainly full rank: the singular values can wait
+                W, info = lapack.dtrtrs(R, top)
+                if info == 0:
+                    return Solution(W, L, None, R, low, high)
+            elif low < full_rank_below * _MARGIN:  # not certainly short: the singular values decide
+                _, svals, _, info = lapack.dgesdd(R, compute_uv=0)
+                if info == 0 and np.all(np.isfinite(svals)) and svals[-1] > max(rows, L) * _EPS * svals[0]:
+                    W, info = lapack.dtrtrs(R, top)
+                    if info == 0:
+                        return Solution(W, L, float(svals[0] / svals[-1]))
+    W, cond, rank = _svd_least_squares(Phi, Psi, rows)
+    return Solution(W, rank, cond)
 
 
 def least_squares(Phi: np.ndarray, Psi: np.ndarray, rows: int | None = None) -> tuple[np.ndarray, float, int]:
@@ -40,21 +178,8 @@ def least_squares(Phi: np.ndarray, Psi: np.ndarray, rows: int | None = None) -> 
         illegal (e.g. no rows). Callers check the data are finite first (an infinity gives
         NaN weights, not an error).
     """
-    given, L = Phi.shape
-    rows = given if rows is None else max(int(rows), given)
-    if given >= L > 0:
-        augmented = np.empty((given, L + 1), order="F")
-        augmented[:, :L] = Phi
-        augmented[:, L] = Psi
-        qr, _, _, info = lapack.dgeqrf(augmented, overwrite_a=1)
-        if info == 0:
-            R = np.triu(qr[:L, :L])
-            _, svals, _, info = lapack.dgesdd(R, compute_uv=0)
-            if info == 0 and np.all(np.isfinite(svals)) and svals[-1] > max(rows, L) * _EPS * svals[0]:
-                W, info = lapack.dtrtrs(R, qr[:L, L])
-                if info == 0:
-                    return W, float(svals[0] / svals[-1]), L
-    return _svd_least_squares(Phi, Psi, rows)
+    solution = solve(Phi, Psi, rows, bracket=False)
+    return solution.W, solution.cond, solution.rank
 
 
 def _svd_least_squares(Phi: np.ndarray, Psi: np.ndarray, rows: int | None = None) -> tuple[np.ndarray, float, int]:

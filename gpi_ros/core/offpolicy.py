@@ -35,9 +35,9 @@ from .detection import ChangeDetector
 from .errors import ConfigError
 from .events import REJECTED, RESTART, UPDATE, LearnerEvent
 from .gpi import SUBINTERVAL
-from .least_squares import least_squares
+from .least_squares import describe_cond, solve
 from .probing import ProbingConfig
-from .row_factor import RowFactor, RowFactors
+from .row_factor import RowFactor, RowFactors, vech_units
 from .validation import as_matrix, check_pd, check_psd, integer, positive
 from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
 
@@ -158,11 +158,7 @@ class OffPolicyLearner(WindowedLearner):
         # the fits' equations from the R factors of the policy-free rows [φ(x_l) - φ(x_{l+1}), vec I_ux, vech I_xx]
         # (row_factor module): 2L + mn rows per solve instead of every row the fit reads
         self._factors = RowFactors(2 * self.L + m * n, span=self._learn_rows, anchored=True)
-        i, j = np.triu_indices(n)
-        self._vech = (i, j)
-        U = np.zeros((i.size, n, n))
-        U[np.arange(i.size), i, j] = U[np.arange(i.size), j, i] = 1.0
-        self._vech_units = U                                      # I_xx = Σ_k vech(I_xx)_k U_k
+        self._vech, self._vech_units = vech_units(n)              # I_xx = Σ_k vech(I_xx)_k U_k
         # coupling 2 vec(R I_ux) = vec(I_ux) G_ux (row-major vec of m x n)
         self._G_ux = np.stack([2.0 * (self.R @ E.reshape(m, n)).ravel() for E in np.eye(m * n)])
         self.iteration = 0
@@ -233,9 +229,8 @@ class OffPolicyLearner(WindowedLearner):
         return np.concatenate((S.phi_start[row] - S.phi_end[row], S.Iux[row].ravel(), S.Ixx[row][self._vech]))
 
     def _factor_of(self, rows: int) -> RowFactor | None:
-        """The R factor of the ``rows`` newest rows if one covers exactly them and they are at least as
-        many as its columns (fewer rows are cheaper solved as they are)."""
-        return self._factors.of_newest(rows) if rows >= self._factors.columns else None
+        """The R factor of the ``rows`` newest rows when one serves (:meth:`RowFactors.worth_it`)."""
+        return self._factors.worth_it(rows)
 
     def _factored_equations(self, K: np.ndarray, factor: RowFactor) -> tuple[np.ndarray, np.ndarray]:
         """``(R G_A(K), R g_b(K))``: :meth:`_equations` compressed (row_factor module). ``G_A`` maps
@@ -360,7 +355,8 @@ class OffPolicyLearner(WindowedLearner):
                                 float("nan"))
             stalled = self._refused(t, problem, excitation, self.iteration, self.weights, self._K)
             return [event] + ([] if stalled is None else [stalled])
-        K_eval, z, K_next, cond = accepted
+        K_eval, z, K_next, fit = accepted
+        cond = fit.cond
         self._fit = (K_eval.copy(), z.copy())
         self.weights = z[: self.L].copy()
         self._K = K_next.copy()
@@ -376,7 +372,7 @@ class OffPolicyLearner(WindowedLearner):
         """Kleinman's iteration from the current gain on the rows ``idx``.
 
         Returns ``(accepted, problem, iterations, excitation)``: the last accepted
-        ``(K evaluated, z, K next, cond)`` (None if the first solve failed), why the iterations
+        ``(K evaluated, z, K next, solution)`` (None if the first solve failed), why the iterations
         stopped early ('' if they converged or ran out), how many were accepted, and whether the
         first solve failed the rank condition.
         """
@@ -395,9 +391,10 @@ class OffPolicyLearner(WindowedLearner):
             if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
                 problem = "non-finite data"
                 break
-            z, cond, rank = least_squares(A, b, rows=rows)
-            if rank < A.shape[1] or cond > self.config.cond_max:
-                problem = f"rank condition not met: cond = {cond:.3g} > cond_max = {self.config.cond_max:g}"
+            fit = solve(A, b, rows=rows)  # (cond bracketed: the singular values only where the bracket does not decide)
+            z = fit.W
+            if fit.rank < A.shape[1] or fit.cond_over(self.config.cond_max):
+                problem = f"rank condition not met: {describe_cond('cond', fit)} > cond_max = {self.config.cond_max:g}"
                 excitation = i == 0
                 break
             P = self.basis.to_matrix(z[: self.L])
@@ -406,7 +403,7 @@ class OffPolicyLearner(WindowedLearner):
                 break
             K_next = z[self.L :].reshape(self.m, self.n_states)
             iterations += 1
-            accepted = (K, z, K_next, cond)
+            accepted = (K, z, K_next, fit)
             if np.linalg.norm(K_next - K) <= self.config.tol * np.linalg.norm(K_next):
                 break
             K = K_next

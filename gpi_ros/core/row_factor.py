@@ -27,9 +27,11 @@ running sum from the segment's first row, as :func:`~gpi_ros.core.windowing.cumu
 gives for rows read from there). New rows wait in a block of ``block`` rows and are folded
 together (one ``dtpqrt`` call costs about the same for 1 row as for 8 at c = 157). The factor of
 the ``k`` newest rows exists when they start at a segment's first row: it is the segments'
-triangles merged (a triangle on a triangle, ``dtpqrt`` with a triangular block). The merge of the
-finished segments a decision will read can be prepared before it (:meth:`RowFactors.prepare`), so
-the decision pays one merge. A row set that starts inside a segment (after a window cut short by a
+triangles merged (a triangle on a triangle, ``dtpqrt`` with a triangular block). The rows a
+decision will read can be prepared before it (:meth:`RowFactors.prepare`): the finished segments
+merged once, and the open segment's rows folded on that triangle as they come (each block of
+rows is folded into the open segment's own triangle and into each prepared one), so the decision
+pays no merge, only the fold of the rows still pending. A row set that starts inside a segment (after a window cut short by a
 data break, or a restart's kept rows, the newest ``k`` rows rarely start at a window) takes that
 segment's tail from the raw rows kept for the purpose, anchored from its first row, in one fold.
 """
@@ -43,6 +45,15 @@ from scipy.linalg import lapack
 
 #: LAPACK block size of the dtpqrt calls (the fastest of 1, 8, 32 and c at c = 157 on the dev machine)
 _NB = 8
+
+
+def vech_units(n: int) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
+    """The upper-triangle indices ``(i, j)`` of an ``n x n`` symmetric matrix (``vech I = I[i, j]``)
+    and the unit matrices ``U_k`` (``n(n+1)/2 x n x n``) with ``I = Σ_k (vech I)_k U_k``."""
+    i, j = np.triu_indices(n)
+    U = np.zeros((i.size, n, n))
+    U[np.arange(i.size), i, j] = U[np.arange(i.size), j, i] = 1.0
+    return (i, j), U
 
 
 @dataclass
@@ -80,6 +91,8 @@ class _Segment:
         self._running = np.zeros(columns)
         self._pending = np.zeros((block, columns))
         self._waiting = 0
+        #: start -> triangle of the rows [start, self.end) (older rows merged, this segment's folded as they come)
+        self.followers: dict[int, tuple[RowFactor, np.ndarray]] = {}
 
     @property
     def end(self) -> int:
@@ -98,8 +111,27 @@ class _Segment:
 
     def flush(self) -> None:
         if self._waiting:
-            self.R = _fold(self.R, self._pending[: self._waiting])
+            rows = self._pending[: self._waiting]
+            self.R = _fold(self.R, rows)
+            for start, (older, R) in self.followers.items():
+                self.followers[start] = (older, _fold(R, rows))
             self._waiting = 0
+
+    def follow(self, start: int, older: RowFactor, rows_so_far: np.ndarray) -> None:
+        """Keep the triangle of the rows from ``start`` up to date: ``older`` (the rows before this
+        segment) with ``rows_so_far`` (this segment's folded rows, as they were added) on it."""
+        R = np.array(older.R, order="F")
+        if rows_so_far.shape[0]:
+            R = _fold(R, rows_so_far)
+        self.followers[start] = (older, R)
+
+    def followed(self, start: int) -> RowFactor | None:
+        """The factor of the rows ``[start, end)`` if it is followed (:meth:`follow`)."""
+        if start not in self.followers:
+            return None
+        self.flush()
+        older, R = self.followers[start]
+        return RowFactor(R, older.column_sums + self.column_sums, older.rows + self.rows)
 
     def factor(self) -> RowFactor:
         self.flush()
@@ -159,13 +191,27 @@ class RowFactors:
         open_segment = self._segments[-1]
         if start >= open_segment.first:
             return open_segment.factor() if start == open_segment.first else self._tail(start, self.total)
-        return merge(self._before_open(start), open_segment.factor())
+        followed = open_segment.followed(start)
+        return followed if followed is not None else merge(self._before_open(start), open_segment.factor())
+
+    def worth_it(self, rows: int) -> RowFactor | None:
+        """The factor of the ``rows`` newest rows when it is kept here and smaller than the rows
+        themselves (``rows >= columns``; fewer rows are cheaper solved as they are), else None."""
+        return self.of_newest(rows) if rows >= self.columns else None
 
     def prepare(self, start: int) -> None:
-        """Merge now the rows from ``start`` (absolute index) to the open segment, so that a later
-        :meth:`of_newest` from there pays one merge."""
-        if self._segments and max(self._segments[0].first, self.total - self.span) <= start < self._segments[-1].first:
-            self._before_open(start)
+        """Merge now the rows from ``start`` (absolute index) to the open segment and fold the open
+        segment's rows on that triangle as they come, so that a later :meth:`of_newest` from there
+        pays no merge (only the fold of the rows still pending)."""
+        segments = self._segments
+        if segments and max(segments[0].first, self.total - self.span) <= start < segments[-1].first:
+            open_segment = segments[-1]
+            if start not in open_segment.followers:
+                open_segment.flush()
+                folded = self._raw[np.arange(open_segment.first, open_segment.end) % self._raw.shape[0]]
+                if self.anchored:
+                    folded = folded.cumsum(axis=0)
+                open_segment.follow(start, self._before_open(start), folded)
 
     def prepare_window_end(self, reads: set[int], window_rows: int, available: int) -> None:
         """At the first row of a window of ``window_rows`` rows: prepare the merges a decision at its end
