@@ -40,9 +40,11 @@ Every measurement uses the scenarios of ``config/paper.yaml`` and
    the learners' own :func:`gpi_ros.core.least_squares.least_squares` (QR) of it. An update is
    ``sweeps`` (gpi) or ``iterations`` (offpolicy) such solves plus building their rows; since the
    R factors (:mod:`gpi_ros.core.row_factor`) each solve has ``2L + 1`` (gpi) or ``2L + mn`` rows,
-   and the rows also print: the same update solving every row (factors off), the compressed solve's
-   floor, and the sub-interval ends of the window before the update (where the factors are folded
-   and merged, and the early fits run).
+   and the rows also print: the same update solving every row (factors off), the same update as the
+   fits were at commit b81a74a (cond(Phi) from the singular values at every solve, the prepared rows
+   merged with the open window at the decision), the compressed solve's floor, and the sub-interval
+   ends of the window before the update (where the factors are folded and merged, and the early fits
+   run).
 
 Nothing here is a test: the script only prints numbers and PASS/FAIL against the
 targets; its exit code is 0 whatever the numbers are.
@@ -312,6 +314,13 @@ def bench_suite_update(calls: int) -> list[Row]:
                         config="chain6_two_damages: n = 12, L = 78", controller=name,
                         median=statistics.median(plain), min=min(plain), mean=statistics.fmean(plain),
                         p99=float(np.percentile(plain, 99)), max=max(plain), n=len(plain)))
+        with fits_as_at_b81a74a():  # the same decision, cond from the singular values of every solve, merges at it
+            before, _ = time_decide(without_followers(capture), calls, check=False)
+        rows.append(Row(group="suite update", what="the same update with cond(Phi) computed at every solve and the "
+                        "prepared rows merged at the decision (as at commit b81a74a)",
+                        config="chain6_two_damages: n = 12, L = 78", controller=name,
+                        median=statistics.median(before), min=min(before), mean=statistics.fmean(before),
+                        p99=float(np.percentile(before, 99)), max=max(before), n=len(before)))
         closes = time_window_closes(capture, scenario, name)
         rows.append(Row(group="suite update", what="the sub-interval ends of that window before it (early fits, "
                         "R-factor folds and merges)", config="chain6_two_damages: n = 12, L = 78", controller=name,
@@ -425,6 +434,43 @@ def rows_solved_as_they_are(learner_class: type) -> Iterator[None]:
         yield
     finally:
         learner_class._factor_of = factor_of
+
+
+def without_followers(capture: Capture) -> Capture:
+    """The capture with its R factors' followed row sets dropped (their finished windows' merges stay
+    cached): a decision then merges the open window at the decision, as before commit dd7c0ec."""
+    learner = copy.deepcopy(capture.at_decide)
+    factors = getattr(learner, "_factors", None)
+    for segment in ([] if factors is None else factors._segments):
+        segment.followers.clear()
+    return replace(capture, at_decide=learner)
+
+
+@contextlib.contextmanager
+def fits_as_at_b81a74a() -> Iterator[None]:
+    """Within the block the learners compute cond(Phi) from the singular values at every solve
+    (``solve(..., bracket=False)``) and a prepared row set is merged with the open window at the decision
+    (``RowFactors.prepare`` only merges the finished windows): the fits before commit dd7c0ec, item 5's
+    comparison (with :func:`without_followers` for a learner captured before the block)."""
+    import gpi_ros.core.gpi as gpi_module
+    import gpi_ros.core.offpolicy as offpolicy_module
+    from gpi_ros.core.least_squares import solve
+    from gpi_ros.core.row_factor import RowFactors
+
+    def every_solve(*args, **kwargs):
+        return solve(*args, **kwargs, bracket=False)
+
+    def merge_only(self, start: int) -> None:
+        if self._segments and max(self._segments[0].first, self.total - self.span) <= start < self._segments[-1].first:
+            self._before_open(start)
+
+    saved = gpi_module.solve, offpolicy_module.solve, RowFactors.prepare
+    gpi_module.solve = offpolicy_module.solve = every_solve
+    RowFactors.prepare = merge_only
+    try:
+        yield
+    finally:
+        gpi_module.solve, offpolicy_module.solve, RowFactors.prepare = saved
 
 
 def time_window_closes(capture: Capture, scenario: Scenario, name: str) -> list[float]:

@@ -26,8 +26,8 @@ The singular values of ``R`` are the most expensive step (0.35 ms of a 0.55 ms s
     \le \overline{\|R\|}\,\overline{\|R^{-1}\|} = \overline{κ}
 
 with ``‖M‖`` from below by two power steps (``‖Mv‖ ≤ ‖M‖₂`` for every unit ``v``). On the
-suite's 6-mass chain the bracket is tight (``κ̄/κ`` median 1.5, at most 15; ``κ/κ̲`` median 1.0,
-at most 2.8) and decides 95 % of the comparisons with ``cond_max``; :meth:`Solution.cond_over`
+suite's 6-mass chain the bracket is tight (``κ̄/κ`` median 1.5, at most 2.9; ``κ/κ̲`` median 1.0,
+at most 2.7) and decides 94 % of the comparisons with ``cond_max``; :meth:`Solution.cond_over`
 computes the singular values only when ``cond_max`` falls inside it (with a 0.1 % margin for the
 rounding of ``R⁻¹``), and :attr:`Solution.cond` when the value is reported. The rank test and the
 solution are those of :func:`least_squares`: the bracket decides the rank only where it is
