@@ -291,10 +291,15 @@ def _phases(params: list, n: int, m: int, t0: float, end: float,
 
 
 def _learner_gains(traj: Trajectory, statuses: list, controller: str, n: int, warnings: list[str]) -> str | None:
-    """Fill the trajectory's events, initial and final gain from gpi_status; None when there is none."""
+    """Fill the trajectory's events, initial and final gain from ``controller``'s gpi_status (the one that
+    applied most of the force; any source when it is unknown); None when it published none."""
     if not statuses:
         return None
     sources = list(dict.fromkeys(s.source for s in statuses))
+    if controller and controller not in sources:  # (shared layout: a learner stood by while another drove)
+        warnings.append(f"gpi_status only from {', '.join(sources)}, but {controller!r} applied most of the force: "
+                        f"its gain is fitted from the samples, not taken from another controller's status")
+        return None
     source = controller if controller in sources else sources[0]
     if len(sources) > 1:
         warnings.append(f"gpi_status from {', '.join(sources)}: using {source!r}")

@@ -317,8 +317,13 @@ def _open(path: Path) -> "_Opened":
     """An opened :class:`AnyReader` (use it as a context manager to close it)."""
     if not path.exists():
         raise BagError(f"{path}: no such bag")
-    reader = AnyReader([path])
+    if path.is_dir() and not (path / "metadata.yaml").exists():  # a run directory, or a bag never finalized
+        inside = sorted(str(p.parent) for p in path.glob("*/metadata.yaml"))
+        hint = f"; the bag in it: {', '.join(inside)}" if inside else (
+            " (a recording that was never finalized has none: its recorder did not end cleanly)")
+        raise BagError(f"{path}: not a rosbag2 folder, it has no metadata.yaml{hint}")
     try:
+        reader = AnyReader([path])
         reader.open()
     except Exception as exc:  # rosbags raises several unrelated types for unreadable bags
         raise BagError(f"{path}: cannot open as a rosbag2 bag: {exc}") from exc

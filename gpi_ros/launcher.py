@@ -112,6 +112,8 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
         if spec.executable == "plant_sim":
             spec.parameters.setdefault("stats_file", str(run_dir / f"stats_{spec.namespace.strip('/') or 'root'}.json"))
             stats_files[spec.namespace] = Path(spec.parameters["stats_file"])
+            # sample 0 waits for the schedule: a plant started before its events arrive could pass their time
+            spec.parameters.setdefault("min_events", len(stack.scenario.events))
     params = stack.write_params(run_dir / "params.yaml")
     bag = run_dir / "bag" if record else None
     duration = stack.scenario.duration

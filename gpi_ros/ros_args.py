@@ -34,18 +34,35 @@ def without_ros_args(args: Sequence[str]) -> list[str]:
     return kept
 
 
-def params_file_arguments(args: Sequence[str]) -> list[str]:
-    """The ``--params-file FILE`` values of the ``--ros-args`` parts of a command line, in order."""
-    files, in_ros = [], False
+def _flag_values(args: Sequence[str], flags: tuple[str, ...]) -> list[str]:
+    """The values following any of ``flags`` inside the ``--ros-args ... [--]`` parts of ``args``, in order."""
+    values, in_ros = [], False
     tokens = list(args)
     for i, token in enumerate(tokens):
         if token == "--ros-args":
             in_ros = True
         elif token == "--":
             in_ros = False
-        elif in_ros and token == "--params-file" and i + 1 < len(tokens):
-            files.append(tokens[i + 1])
-    return files
+        elif in_ros and token in flags and i + 1 < len(tokens):
+            values.append(tokens[i + 1])
+    return values
+
+
+def params_file_arguments(args: Sequence[str]) -> list[str]:
+    """The ``--params-file FILE`` values of the ``--ros-args`` parts of a command line, in order."""
+    return _flag_values(args, ("--params-file",))
+
+
+def parameter_arguments(args: Sequence[str], fqn: str) -> list[str]:
+    """The parameter names the ``-p``/``--param NAME:=VALUE`` values of the ``--ros-args`` parts of a
+    command line set for the node ``fqn`` (``-p NODE:NAME:=VALUE`` only when NODE names it, as a
+    parameter-file section key would: :func:`key_matches`)."""
+    names = []
+    for rule in _flag_values(args, ("-p", "--param")):
+        target, _, name = rule.split(":=", 1)[0].rpartition(":")
+        if ":=" in rule and (not target or key_matches(target, fqn)):
+            names.append(name)
+    return names
 
 
 def sections(document: object) -> dict[str, dict]:

@@ -6,7 +6,8 @@ side, each driving its own plant (namespaces /gpi and /lqr). The node parameters
 from the scenario (default: the package's config/paper.yaml) into `<out>/params.yaml`, the same
 values config/paper_params.yaml holds for `ros2 run`. The scenario's events (k3 -> 0.3 N/m with a
 state reset at t = 30 s of simulation time) are scheduled on every plant through its
-inject_damage service (`gpi-ros schedule`). The launch ends by itself, exit code 0, when every
+inject_damage service (`gpi-ros schedule`); the plants publish sample 0 only once their events are
+scheduled (`min_events`), so a run never starts before its schedule. The launch ends by itself, exit code 0, when every
 plant has run its duration; exit code 1 when a plant process or the scheduling failed.
 
 - `layout:=composed` (default): every node in one process on one executor (executable
@@ -62,6 +63,9 @@ def _run(context):
     scenario = load_scenario(scenario_file)
     stack = build_stack(scenario, clock_mode=arg["clock_mode"], controllers=arg["controllers"].split(","),
                         extra_subscribers=1 if record else 0)
+    for spec in stack.nodes:  # sample 0 waits for `gpi-ros schedule` (a plant started first could pass an event)
+        if spec.executable == "plant_sim":
+            spec.parameters["min_events"] = len(scenario.events)
     run_dir = Path(arg["out"] or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}").absolute()
     run_dir.mkdir(parents=True, exist_ok=True)
     params = stack.write_params(run_dir / "params.yaml")

@@ -48,7 +48,7 @@ from gpi_ros.nodes.executors import ResilientSpinner
 from gpi_ros.nodes.publish import GuardedPublisher
 from gpi_ros.nodes.common import (flat_matrix, declare_stream_qos, LATCHED_QOS, RECORDED_EVERY, RECORDED_SUFFIX, accepted,
                                   declare, declare_cost, declare_plant, rejected, spin, from_time, to_time)
-from gpi_ros.core.validation import as_vector, positive
+from gpi_ros.core.validation import as_vector, integer, positive
 from gpi_ros.nodes import cdr
 from gpi_ros_interfaces.msg import ForceCommand, PlantParams, PlantState
 from gpi_ros_interfaces.srv import InjectDamage, ResetPlant, SelectController
@@ -65,6 +65,8 @@ SWITCH_INTERVAL = 1e-4
 #: realtime loop: at most this many commands taken from the subscription right before one step
 COMMANDS_PER_TICK = 100
 MISSED_SEQS_KEPT = 10_000  # stats_file: at most this many missed periods and late answers listed
+#: before sample 0: a plant still waiting for its subscribers, controllers or events says so this often (s)
+WAITING_NOTE_S = 5.0
 GRAPH_WAIT_S = 2.0  # before sample 0: how long state subscribers on the graph are waited for to match
 #: lockstep: wall seconds a plant held by its recorder waits for the recorder's progress before it
 #: stops waiting for it (a recorder that hangs must not stop the run; the warning says so)
@@ -174,6 +176,12 @@ class PlantSimNode(Node):
         self.min_controllers = declare(self, "min_controllers", 1,
                                        "wait for this many command publishers before the first sample",
                                        read_only=True)
+        self.min_events = declare(self, "min_events", 0,
+                                  "wait until this many events are scheduled through inject_damage before the "
+                                  "first sample (a launcher that schedules a scenario's events sets their count, "
+                                  "so no run starts before its schedule)", read_only=True)
+        integer(self.min_events, "min_events", minimum=0)
+        self._scheduled_events = 0
         self.known = set(declare(self, "controllers", [""], "controller names select_controller accepts "
                                  "(besides any source that has sent a command); [''] = any", read_only=True)) - {""}
         publish_clock = declare(self, "publish_clock", True, "lockstep: publish /clock (simulation time)",
@@ -276,8 +284,22 @@ class PlantSimNode(Node):
 
     @staticmethod
     def run_group(executor, plants: list["PlantSimNode"], running: Callable[[], bool] = rclpy.ok) -> None:
-        """The loop of one or more plants sharing an executor (see :func:`run_plants`)."""
-        run_plants(executor, plants, running)
+        """The loop of one or more plants sharing an executor (see :func:`run_plants`); a plant stopped
+        before its duration (a signal, ``duration`` 0) still ends with its end line, warning and stats."""
+        try:
+            run_plants(executor, plants, running)
+        finally:
+            for plant in plants:
+                locked = plant.lock.acquire(timeout=1.0)  # (the loop thread is stopped and joined by now)
+                try:
+                    if plant._started and not plant._finished:
+                        plant._finished = True
+                        plant._report_end(f"stopped at t = {plant.sim.t:.3f} s")
+                except Exception as exc:  # (never hide why the loop ended)
+                    plant.get_logger().error(f"end-of-run report failed: {exc!r}")
+                finally:
+                    if locked:
+                        plant.lock.release()
 
     def _on_lockstep_watchdog(self) -> None:
         """Lockstep: step without the command once ``lockstep_timeout`` s have passed since the last sample;
@@ -335,36 +357,49 @@ class PlantSimNode(Node):
             self._step()
 
     def _ready(self) -> bool:
-        """``min_subscribers`` state subscribers and ``min_controllers`` command publishers matched."""
-        return (self.state_pub.get_subscription_count() >= self.min_subscribers
-                and self.command_sub.get_publisher_count() >= self.min_controllers)
+        """``min_subscribers`` state subscribers and ``min_controllers`` command publishers matched, and
+        ``min_events`` events scheduled."""
+        return not self._waiting_for()
+
+    def _waiting_for(self) -> list[str]:
+        """What sample 0 still waits for, as ``what have/wanted`` (empty when ready)."""
+        counts = (("state subscribers", self.state_pub.get_subscription_count(), self.min_subscribers),
+                  ("command publishers", self.command_sub.get_publisher_count(), self.min_controllers),
+                  ("scheduled events", self._scheduled_events, self.min_events))
+        return [f"{what} {have}/{wanted}" for what, have, wanted in counts if have < wanted]
 
     def _unmatched_subscribers(self) -> int:
         """State subscribers the graph shows that are not matched yet (a recorder started beside the stack)."""
         return max(0, self.count_subscribers(self.state_pub.topic_name) - self.state_pub.get_subscription_count())
+
+    def _report_end(self, reason: str) -> None:
+        """The run's end line (``reason``: the duration reached, or the node stopped before it), the missed-period
+        warning of a realtime run above :data:`MISSED_WARNING_PCT`, and the ``stats_file``."""
+        stats = self.timing.summary(self.sim.dt, self.sim.missed_periods, self.overruns, self.skipped)
+        if self.state_out.refused:
+            stats["publish_failures"] = self.state_out.refused
+            stats["text"] += f"; {self.state_out.refused} states refused by the middleware (lost)"
+        if self.recorded_sub is not None:
+            stats["recorder_waits"] = self._recorder_waits
+            stats["recorder_wait_s"] = round(self._recorder_wait_s, 3)
+            if self._recorder_waits:
+                stats["text"] += (f"; held {self._recorder_waits} times for the recorder "
+                                  f"({self._recorder_wait_s:.1f} s)")
+        skipped = f" + {self.skipped} skipped" if self.skipped else ""
+        self.get_logger().info(f"{reason}: {self.sim.seq + 1} samples published, "
+                               f"{self.sim.missed_periods} missed periods{skipped}; {stats['text']}")
+        if self.mode == "realtime" and stats["missed_pct"] > MISSED_WARNING_PCT:
+            self.get_logger().warning(missed_warning(self.get_namespace(), stats))
+        if self.stats_file:
+            with open(self.stats_file, "w") as out:
+                json.dump(stats, out, indent=2)
 
     def _step(self) -> None:
         if self._held is not None:  # stepped already; its sample waits for the recorder (_resume publishes it)
             return
         if self.duration > 0 and self.sim.seq + 1 >= round(self.duration * self.sim.rate_hz):
             self._finished = True
-            stats = self.timing.summary(self.sim.dt, self.sim.missed_periods, self.overruns, self.skipped)
-            if self.state_out.refused:
-                stats["publish_failures"] = self.state_out.refused
-                stats["text"] += f"; {self.state_out.refused} states refused by the middleware (lost)"
-            if self.recorded_sub is not None:
-                stats["recorder_waits"] = self._recorder_waits
-                stats["recorder_wait_s"] = round(self._recorder_wait_s, 3)
-                if self._recorder_waits:
-                    stats["text"] += (f"; held {self._recorder_waits} times for the recorder "
-                                      f"({self._recorder_wait_s:.1f} s)")
-            self.get_logger().info(f"duration {self.duration:g} s reached: {self.sim.seq + 1} samples published, "
-                                   f"{self.sim.missed_periods} missed periods; {stats['text']}")
-            if self.mode == "realtime" and stats["missed_pct"] > MISSED_WARNING_PCT:
-                self.get_logger().warning(missed_warning(self.get_namespace(), stats))
-            if self.stats_file:
-                with open(self.stats_file, "w") as out:
-                    json.dump(stats, out, indent=2)
+            self._report_end(f"duration {self.duration:g} s reached")
             return
         while True:
             sample, changed = self.sim.step(time.time())
@@ -489,6 +524,7 @@ class PlantSimNode(Node):
         text = ", ".join(f"{k}={v:g}" for k, v in updates.items()) + (" + state reset" if request.reset_state else "")
         response.success, response.effective_time = True, effective
         response.message = f"{text} at t = {effective:.6g} s"
+        self._scheduled_events += 1
         self.get_logger().info(f"damage scheduled: {response.message}")
         return response
 
@@ -534,8 +570,9 @@ def run_plants(executor, plants: list[PlantSimNode], running: Callable[[], bool]
 
     Several plants may share one executor (composition): they step at the same ticks. First
     every plant waits until ``min_subscribers`` state subscribers and ``min_controllers``
-    command publishers are matched, and (at most ``GRAPH_WAIT_S`` longer) until every state
-    subscriber the graph shows is matched, so the run starts connected.
+    command publishers are matched and ``min_events`` events are scheduled (saying what it
+    waits for every :data:`WAITING_NOTE_S`), and (at most ``GRAPH_WAIT_S`` longer) until every
+    state subscriber the graph shows is matched, so the run starts connected and scheduled.
     Before the first sample the start-up garbage is frozen (``gc.freeze``: a full collection
     then walks only what the run allocates, microseconds instead of milliseconds) and the GIL
     switch interval is shortened to :data:`SWITCH_INTERVAL` (a thread waiting for the
@@ -549,9 +586,16 @@ def run_plants(executor, plants: list[PlantSimNode], running: Callable[[], bool]
     """
     spin_once = ResilientSpinner(executor, plants[0].get_logger())
     ready_since = None
+    waiting_since, next_note = time.monotonic(), time.monotonic() + WAITING_NOTE_S
     while running():
         if not all(p._ready() for p in plants):
             ready_since = None
+            if time.monotonic() >= next_note:  # a plant that waits says for what, every WAITING_NOTE_S
+                next_note += WAITING_NOTE_S
+                for p in plants:
+                    if p._waiting_for():
+                        p.get_logger().info(f"waiting {time.monotonic() - waiting_since:.0f} s before sample 0 "
+                                            f"for: {', '.join(p._waiting_for())} (matched/wanted)")
         elif not any(p._unmatched_subscribers() for p in plants):
             break
         else:  # give every state subscriber on the graph its sample 0, unless it never matches

@@ -184,3 +184,26 @@ def test_bag_without_plant_is_an_error(tmp_path: Path) -> None:
     with pytest.raises(AnalysisError, match="no gpi_ros_interfaces/msg/PlantState topic"):
         analyze([tmp_path / "empty"], tmp_path / "out")
     assert main([str(tmp_path / "missing"), "--out", str(tmp_path / "out")]) == 2
+
+
+def test_a_run_directory_is_refused_with_the_bag_inside_named(tmp_path: Path, capsys) -> None:
+    with BagWriter(tmp_path / "run" / "bag") as writer:
+        writer.add_topic("/chatter", "std_msgs/msg/String")
+    assert main([str(tmp_path / "run"), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "no metadata.yaml" in err and str(tmp_path / "run" / "bag") in err and "Traceback" not in err
+
+
+def test_gains_never_come_from_another_controllers_status() -> None:
+    # shared layout: the GPI learner stood by (publishing gpi_status) while the LQR drove the plant
+    from gpi_ros.analysis import _learner_gains
+    from gpi_ros.core.runner import Trajectory
+
+    status = GpiStatus(source="gpi", event="update", gain_rows=1, gain_cols=4, gain=[0.0, 0.0, 0.0, 4.0],
+                       weights=[0.0] * 10)
+    traj = Trajectory(name="p", t=np.zeros(1), x=np.zeros((1, 4)), u=np.zeros((1, 1)), step_cost=np.zeros(1))
+    warnings: list[str] = []
+    assert _learner_gains(traj, [status], "lqr", 4, warnings) is None  # -> the fit of lqr's own samples
+    assert traj.final_gain is None and "'lqr' applied most of the force" in warnings[0]
+    assert _learner_gains(traj, [status], "gpi", 4, []) == "gpi_status (gpi)"
+    np.testing.assert_array_equal(traj.final_gain, [[0.0, 0.0, 0.0, 4.0]])

@@ -11,7 +11,9 @@ from pathlib import Path
 import pytest
 
 from gpi_ros.core.scenario import load_scenario
-from gpi_ros.ros_args import key_matches, params_file_arguments, sections, unused_file_warnings, without_ros_args
+from gpi_ros.process import ProcessGroup
+from gpi_ros.ros_args import (key_matches, parameter_arguments, params_file_arguments, sections,
+                              unused_file_warnings, without_ros_args)
 from gpi_ros.stack import build_stack
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,3 +70,27 @@ def test_undeclared_names_in_a_matching_section_are_reported(tmp_path):
     path.write_text("/**/lqr_controller:\n  ros__parameters:\n    cost.q: [1.0]\n    cost.rr: [1.0]\n")
     [warning] = unused_file_warnings([path], "/lqr/lqr_controller", ["cost.q", "cost.r"])
     assert "cost.rr" in warning and "not declared" in warning
+
+
+def test_parameter_arguments_are_the_names_set_for_the_node():
+    argv = ["--ros-args", "-p", "rate_hz:=100.0", "--param", "plant_sim:duration:=5", "-p", "other:x:=1",
+            "-p", "x0:=[0.1, 0.0]", "--", "-p", "outside:=1"]
+    assert parameter_arguments(argv, "/plant_sim") == ["rate_hz", "duration", "x0"]
+    assert parameter_arguments(argv, "/other") == ["rate_hz", "x", "x0"]
+    assert parameter_arguments(argv, "/gpi/plant_sim") == ["rate_hz", "x0"]  # (rcl: the prefix is a full name)
+    assert parameter_arguments(["--ros-args", "-p", "/**/plant_sim:a:=1"], "/gpi/plant_sim") == ["a"]
+
+
+def test_a_node_warns_about_a_misspelt_parameter_and_keeps_running(tmp_path):
+    # rcl ignores -p for names a node never declares: before, `-p rate_hzz:=100` ran at the default rate silently
+    group = ProcessGroup(tmp_path / "logs")
+    try:
+        node = group.start_node("lqr", "lqr_controller", ["-r", "__ns:=/typo", "-p", "nmae:=c1",
+                                                          "-p", "name:=c1", "-p", "plant_sim:x:=1"])
+        group.wait(lambda: "lqr_controller 'c1'" in node.log(), timeout=60.0, what="the controller's start line")
+        log = node.log()
+        assert "-p nmae:=...: /typo/lqr_controller has no parameter 'nmae': ignored (did you mean 'name'?)" in log
+        assert "'x'" not in log and "has no parameter 'name'" not in log  # (another node's, and a declared one)
+        assert node.running()
+    finally:
+        group.stop(grace=5.0)

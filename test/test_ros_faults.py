@@ -89,6 +89,30 @@ def test_gpi_controller_restarted_mid_run_resumes_from_saved_weights(tmp_path):
         group.stop()
 
 
+def test_a_plant_stopped_before_its_duration_still_reports_its_run(tmp_path):
+    # `-p duration:=0.0` (run until stopped) and Ctrl-C: the end line, the missed-period figures and the
+    # stats file come as when the duration is reached (the user's only record of how the run went)
+    ns, stats_file = "/stopped", tmp_path / "stats.json"
+    group = ProcessGroup(tmp_path / "logs")
+    probe = Probe()
+    try:
+        states = probe.subscribe(PlantState, f"{ns}/state")
+        plant = group.start_node("plant", "plant_sim", ["-r", f"__ns:={ns}", "-p", "duration:=0.0", "-p", "rate_hz:=200.0",
+                                                        "-p", "controller:=lqr", "-p", f"stats_file:={stats_file}"])
+        group.start_node("lqr", "lqr_controller", ["-r", f"__ns:={ns}"])
+        probe.spin_until(lambda: sum(s.controller == "lqr" for s in states) >= 200, 60.0, what="200 answered samples")
+        os.kill(plant.pid, signal.SIGINT)
+        assert plant.popen.wait(timeout=10.0) == 0
+        line = next((text for text in plant.log().splitlines() if "stopped at t = " in text), None)
+        assert line is not None and "samples published" in line and "missed periods" in line, plant.log()[-2000:]
+        stats = json.loads(stats_file.read_text())
+        published = int(line.split(": ", 2)[-1].split(" samples published")[0].rsplit(" ", 1)[-1])
+        assert stats["samples"] == published >= 200 and 0.0 <= stats["missed_pct"] <= 100.0
+    finally:
+        probe.close()
+        group.stop()
+
+
 # ------------------------------------------------------------------------------ fuzzing
 names = st.sampled_from(["k1", "k2", "k3", "m1", "m2", "k9", "", "A[1,1]", "x", "K3", "m0"])
 values = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e3, 1e3))

@@ -1,6 +1,7 @@
 """Scenario files (gpi_ros.core.scenario): every bad input is a ConfigError naming its field."""
 
 import copy
+import re
 from pathlib import Path
 
 import numpy as np
@@ -142,6 +143,13 @@ BAD = [
     (("controllers",), {}, "controllers"),
     (("duration",), 0.0, "duration"),
     (("rate_hz",), -1000.0, "rate_hz"),
+    (("controllers", "gpi", "probing"), {"kind": "sines", "amplitud": 0.1}, "controllers.gpi.probing.amplitud"),
+    (("controllers", "gpi", "probing"), 5, "controllers.gpi.probing"),
+    (("controllers", "offpolicy", "probing"), {"amplitud": 0.1}, "controllers.offpolicy.probing.amplitud"),
+    (("controllers", "offpolicy", "probing"), "sines", "controllers.offpolicy.probing"),
+    # 10 Hz: one period (0.1 s) is longer than the off-policy entry's sub-intervals (T/n = 2/40 s; gpi's
+    # 6.6/30 s hold): every sample would be a data break
+    (("rate_hz",), 10.0, "controllers.offpolicy.T"),
 ]
 
 
@@ -152,6 +160,34 @@ def test_bad_field_raises_config_error_naming_it(paper_dict, path, value, field)
         parse_scenario(paper_dict)
     assert err.value.field.startswith(field), err.value.field
     assert str(err.value).startswith(err.value.field)
+
+
+def test_a_rate_whose_periods_break_every_window_is_refused_with_the_rule(paper_dict):
+    paper_dict["controllers"] = {"gpi": {"type": "gpi", "initial_gain": [[0, 0, 0, 4]]}}  # T, n by the default rule
+    paper_dict["rate_hz"] = 10.0
+    with pytest.raises(ConfigError) as err:
+        parse_scenario(paper_dict)
+    assert err.value.field == "controllers.gpi.T" and "T >= n / rate_hz" in str(err.value)
+    T, n = (float(v) for v in re.search(r"T/n = ([\d.]+)/(\d+)", str(err.value)).groups())
+    paper_dict["controllers"]["gpi"].update(T=n / 10.0)  # the rule it states: then it loads and learns
+    scenario = parse_scenario(paper_dict)
+    assert build_controller(scenario.controller("gpi"), scenario).max_gap == pytest.approx(0.1)
+    paper_dict["controllers"]["gpi"].update(T=n / 10.0, max_gap=0.05)  # a max_gap given is named itself
+    with pytest.raises(ConfigError) as err:
+        parse_scenario(paper_dict)
+    assert err.value.field == "controllers.gpi.max_gap"
+
+
+def test_a_misspelt_required_field_is_named_with_the_likely_one(paper_dict):
+    paper_dict["rate_hzz"] = paper_dict.pop("rate_hz")  # before: "rate_hz: required field is missing"
+    with pytest.raises(ConfigError) as err:
+        parse_scenario(paper_dict)
+    assert err.value.field == "rate_hzz" and "did you mean rate_hz?" in str(err.value)
+    paper_dict["controllers"]["gpi"]["sweepz"] = 2  # and inside an entry
+    paper_dict["rate_hz"] = paper_dict.pop("rate_hzz")
+    with pytest.raises(ConfigError) as err:
+        parse_scenario(paper_dict)
+    assert err.value.field == "controllers.gpi.sweepz" and "did you mean sweeps?" in str(err.value)
 
 
 def test_neither_w0_nor_initial_gain(paper_dict):

@@ -91,7 +91,7 @@ from .basis import Basis, QuadraticBasis
 from .errors import ConfigError
 from .events import HALT, REJECTED, RESTART, UPDATE, LearnerEvent
 from .least_squares import Solution, describe_cond, least_squares, solve
-from .probing import ProbingConfig
+from .probing import ProbingConfig, probing_config
 from .row_factor import RowFactor, RowFactors, vech_units
 from .validation import as_matrix, as_vector, check_pd, check_psd, choice, integer, positive
 from .detection import ChangeDetector
@@ -233,8 +233,7 @@ class GpiConfig:
         if delta2 < delta1:
             raise ConfigError("delta2", f"expected delta2 >= delta1 = {delta1:g}, got {delta2:g}")
         max_gap = T / n if self.max_gap is None else positive(self.max_gap, "max_gap")
-        probing = (self.probing if isinstance(self.probing, ProbingConfig)
-                   else ProbingConfig(**dict(self.probing))).resolved(T, 1 if paper else LEARN_WINDOWS)
+        probing = probing_config(self.probing).resolved(T, 1 if paper else LEARN_WINDOWS)
         if paper:  # the literal algorithm's rows are on-policy only
             probing = replace(probing, kind="none")
         if not isinstance(self.eager, (bool, np.bool_)):

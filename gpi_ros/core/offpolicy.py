@@ -36,7 +36,7 @@ from .errors import ConfigError
 from .events import REJECTED, RESTART, UPDATE, LearnerEvent
 from .gpi import SUBINTERVAL
 from .least_squares import describe_cond, solve
-from .probing import ProbingConfig
+from .probing import ProbingConfig, probing_config
 from .row_factor import RowFactor, RowFactors, vech_units
 from .validation import as_matrix, check_pd, check_psd, integer, positive
 from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
@@ -106,7 +106,7 @@ class OffPolicyConfig:
             raise ConfigError("eager", f"expected true or false, got {self.eager!r}")
         if n < unknowns:
             raise ConfigError("n", f"expected at least L + m*n_x = {unknowns} sub-intervals, got {n}")
-        probing = self.probing if isinstance(self.probing, ProbingConfig) else ProbingConfig(**dict(self.probing))
+        probing = probing_config(self.probing)
         return replace(self, T=T, n=n, iterations=integer(self.iterations, "iterations", minimum=1),
                        tol=positive(self.tol, "tol", allow_zero=True), cond_max=positive(self.cond_max, "cond_max"),
                        delta2=positive(self.delta2, "delta2"),

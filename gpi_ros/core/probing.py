@@ -38,7 +38,9 @@ absolute one, decides the excitation.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -130,6 +132,23 @@ class ProbingConfig:
     def available(self) -> bool:
         """True if this configuration can produce a signal at all."""
         return self.kind != "none" and self.amplitude > 0
+
+
+def probing_config(value: "ProbingConfig | Mapping[str, Any] | None", name: str = "probing") -> "ProbingConfig":
+    """A :class:`ProbingConfig` from a config value: one already, None (the defaults) or a mapping of
+    its fields (a scenario entry, node parameters). Raises :class:`ConfigError` naming the field for
+    anything else, e.g. ``probing.amplitud`` (an unknown field) or ``probing: 5``."""
+    if isinstance(value, ProbingConfig):
+        return value
+    if value is None:
+        return ProbingConfig()
+    if not isinstance(value, Mapping):
+        raise ConfigError(name, f"expected a mapping of probing fields, got {type(value).__name__} {value!r}")
+    unknown = sorted(set(value) - set(ProbingConfig.__dataclass_fields__))
+    if unknown:
+        raise ConfigError(f"{name}.{unknown[0]}", "unknown field; allowed: "
+                          f"{', '.join(sorted(ProbingConfig.__dataclass_fields__))}")
+    return ProbingConfig(**dict(value))
 
 
 class ProbingSignal:

@@ -27,6 +27,7 @@ Every field is validated; errors are :class:`ConfigError` naming the dotted fiel
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,7 +45,7 @@ from .errors import ConfigError
 from .gpi import GpiConfig, GpiLearner, weights_from_gain
 from .lqr import lqr
 from .offpolicy import OffPolicyConfig, OffPolicyLearner
-from .probing import ProbingConfig
+from .probing import ProbingConfig, probing_config
 from .sensor import SensorModel
 from .validation import as_matrix, as_vector, check_pd, check_psd, positive
 
@@ -226,7 +227,28 @@ def weight_matrix(value: Any, name: str, size: int) -> np.ndarray:
 
 
 def build_controller(spec: ControllerSpec, scenario: Scenario) -> Controller:
-    """Instantiate a controller for ``scenario`` from its spec (fresh state each call)."""
+    """Instantiate a controller for ``scenario`` from its spec (fresh state each call).
+
+    A learner whose samples would all be data breaks at the scenario's rate (a control period
+    longer than its ``max_gap``, by default the sub-interval ``T/n``) is refused: it would never
+    learn, and say nothing but "data break" events."""
+    controller = _build_controller(spec, scenario)
+    max_gap = getattr(controller, "max_gap", None)
+    period = 1.0 / scenario.rate_hz
+    if max_gap is not None and period > max_gap * (1.0 + 1e-9):
+        where = f"controllers.{spec.name}"
+        if spec.options.get("max_gap") is not None:
+            raise ConfigError(f"{where}.max_gap", f"{max_gap:g} s is shorter than one control period "
+                              f"({period:g} s at rate_hz = {scenario.rate_hz:g}): every sample would break the window")
+        T, n = controller.T, controller.n_sub
+        raise ConfigError(f"{where}.T", f"sub-intervals of T/n = {T:g}/{n} = {T / n:g} s are shorter than one control "
+                          f"period ({period:g} s at rate_hz = {scenario.rate_hz:g}): every sample would break the "
+                          f"window and the learner would never learn; give T >= n / rate_hz = {n * period:g} s "
+                          f"(or a higher rate)")
+    return controller
+
+
+def _build_controller(spec: ControllerSpec, scenario: Scenario) -> Controller:
     opts = spec.options
     where = f"controllers.{spec.name}"
     if spec.type == "linear":
@@ -287,12 +309,8 @@ def make_offpolicy_learner(options: Mapping[str, Any], n: int, m: int, Q: np.nda
                            R: np.ndarray) -> OffPolicyLearner:
     """An off-policy learner from option values: :class:`OffPolicyConfig` fields, ``probing``
     (a mapping of :class:`ProbingConfig` fields) and ``initial_gain`` (``K0``, shape ``(m, n)``)."""
-    probing = dict(options.get("probing") or {})
-    unknown = sorted(set(probing) - _PROBING_FIELDS)
-    if unknown:
-        raise ConfigError(f"probing.{unknown[0]}", f"unknown field; allowed: {', '.join(sorted(_PROBING_FIELDS))}")
     config = OffPolicyConfig(**{k: v for k, v in options.items() if k in _OFFPOLICY_FIELDS and k != "probing"},
-                             probing=ProbingConfig(**probing))
+                             probing=probing_config(options.get("probing") or None))
     if options.get("initial_gain") is None:
         raise ConfigError("initial_gain", "required: a stabilizing K0 (m x n), e.g. [[0, 0, 0, 4]]")
     return OffPolicyLearner(n, m, Q, R, as_matrix(options["initial_gain"], "initial_gain", (m, n)), config)
@@ -326,13 +344,15 @@ def _mapping(value: Any, name: str) -> Mapping[str, Any]:
 
 def _keys(mapping: Mapping[str, Any], where: str, required: set[str], optional: set[str]) -> None:
     prefix = f"{where}." if where else ""
+    unknown = sorted(set(mapping) - required - optional)
+    if unknown:  # first: a misspelt field would otherwise be reported as the required one missing
+        allowed = ", ".join(sorted(required | optional))
+        close = difflib.get_close_matches(str(unknown[0]), sorted(required | optional), n=1)
+        hint = f" (did you mean {close[0]}?)" if close else ""
+        raise ConfigError(f"{prefix}{unknown[0]}", f"unknown field{hint}; allowed: {allowed}")
     missing = sorted(required - set(mapping))
     if missing:
         raise ConfigError(f"{prefix}{missing[0]}", "required field is missing")
-    unknown = sorted(set(mapping) - required - optional)
-    if unknown:
-        allowed = ", ".join(sorted(required | optional))
-        raise ConfigError(f"{prefix}{unknown[0]}", f"unknown field; allowed: {allowed}")
 
 
 def _events(items: Any, plant: Plant, duration: float) -> tuple[PlantEvent, ...]:

@@ -7,6 +7,7 @@ arrays and objects and back.
 from __future__ import annotations
 
 import argparse
+import difflib
 import gc
 import os
 import sys
@@ -27,7 +28,7 @@ from gpi_ros.core.errors import ConfigError
 from gpi_ros.nodes.executors import EXECUTORS, ResilientSpinner, make_executor  # noqa: F401 (re-exported)
 from gpi_ros.nodes.sched import apply_from_environment as apply_sched_fifo
 from gpi_ros.signals import stop_request
-from gpi_ros.ros_args import params_file_arguments, unused_file_warnings
+from gpi_ros.ros_args import parameter_arguments, params_file_arguments, unused_file_warnings
 from gpi_ros.process import local_ros_defaults
 from gpi_ros.core.scenario import build_plant, weight_matrix
 from gpi_ros.core.validation import check_pd, check_psd
@@ -206,8 +207,8 @@ def serve(make_nodes: Callable[[], list[Node]], executor_kind: str, init_args: S
     cleanly with exit code 0 (:func:`gpi_ros.signals.stop_request`: rclpy's handlers are not installed, so
     no ``KeyboardInterrupt`` is raised inside a callback). A node that cannot start because
     of a bad parameter prints the error and gives exit code 2. Every node warns about the
-    ``--params-file`` files of ``init_args`` that set nothing for it
-    (:func:`warn_unused_parameter_files`).
+    ``--params-file`` files of ``init_args`` that set nothing for it and about parameters given to
+    it that it does not declare (:func:`warn_unused_parameter_files`).
     """
     stop = stop_request()
     local_ros_defaults()  # loopback discovery, the project's Fast DDS profile
@@ -247,13 +248,17 @@ def serve(make_nodes: Callable[[], list[Node]], executor_kind: str, init_args: S
 
 def warn_unused_parameter_files(node: Node, args: Sequence[str]) -> list[str]:
     """Log a warning for every ``--params-file`` of ``args`` that sets nothing for ``node`` (it then
-    runs with its defaults) or sets parameters it does not declare; returns the warnings."""
-    files = params_file_arguments(args)
-    if not files:
-        return []
+    runs with its defaults) or sets parameters it does not declare, and for every ``-p NAME:=VALUE``
+    whose NAME it does not declare (with the closest declared name: rcl ignores them silently, so
+    ``-p rate_hzz:=100`` would run at the default rate); returns the warnings."""
     fqn = node.get_fully_qualified_name()
     declared = list(node.get_parameters_by_prefix(""))  # every declared parameter
-    warnings = unused_file_warnings(files, fqn, declared)
+    warnings = unused_file_warnings(params_file_arguments(args), fqn, declared)
+    for name in dict.fromkeys(parameter_arguments(args, fqn)):
+        if name not in declared:
+            close = difflib.get_close_matches(name, declared, n=1)
+            warnings.append(f"-p {name}:=...: {fqn} has no parameter {name!r}: ignored"
+                            + (f" (did you mean {close[0]!r}?)" if close else ""))
     for text in warnings:
         node.get_logger().warning(text)
     return warnings
