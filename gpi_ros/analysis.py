@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,7 +50,7 @@ from gpi_ros.core.errors import GpiRosError
 from gpi_ros.core.events import EVENT_KINDS, LearnerEvent
 from gpi_ros.core.metrics import Phase, summarize_trajectory
 from gpi_ros.core.runner import Trajectory
-from gpi_ros.report import write_summary
+from gpi_ros.report import PERFORMANCE_LEGEND, write_summary
 from plant_sim.schedule import MISSED_WARNING_PCT
 
 STATE_TYPE = "gpi_ros_interfaces/msg/PlantState"
@@ -407,10 +408,20 @@ def missed_warnings(summary: dict, limit: float = MISSED_WARNING_PCT) -> list[st
 
 
 # ----------------------------------------------------------------------------------- tables
+#: what the timing columns mean (printed under the table)
+TIMING_LEGEND = (
+    "missing: seq numbers absent from the bag (lost in recording); missed periods: periods the plant stepped "
+    "without the selected controller's answer to the previous sample (counted by the plant); latency: the "
+    "plant's command_latency, state published -> that answer received; no command: recorded samples for which "
+    "no answer arrived (no latency)")
+
+
 def format_tables(summary: dict) -> str:
-    """The performance table (J per phase, gains, detection) and the timing table, as plain text."""
+    """The performance table (J per phase, gains, detection) and the timing table, as plain text,
+    each with its legend."""
     perf, timing = _table_rows(summary)
-    text = _plain(*perf) + "\n\n" + _plain(*timing)
+    text = (_plain(*perf) + "\n" + textwrap.fill(PERFORMANCE_LEGEND, 110) + "\n\n" + _plain(*timing) + "\n"
+            + textwrap.fill(TIMING_LEGEND, 110))
     interruptions = _interruption_rows(summary)
     return text + ("\n\n" + _plain(*interruptions) if interruptions[1] else "")
 
@@ -447,7 +458,8 @@ def format_markdown(summary: dict) -> str:
                               "-" if b["recorder_counts"] is None else str(b["recorder_counts"].get(t, "-"))]
                              for b in summary["bags"] for t, c in sorted(b["message_counts"].items())])]
     lines += ["", "## Performance (J per phase, gain error at each phase end, stability per phase)", "",
-              _markdown(*perf), "", "## Timing", "", _markdown(*timing), ""]
+              _markdown(*perf), "", PERFORMANCE_LEGEND, "", "## Timing", "", _markdown(*timing), "", TIMING_LEGEND,
+              ""]
     interruptions = _interruption_rows(summary)
     if interruptions[1]:
         lines += ["## Fail-safe and silent streams", "", _markdown(*interruptions), ""]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import textwrap
 from pathlib import Path
 from typing import Mapping
 
@@ -26,6 +27,14 @@ def write_trajectories(trajs: Mapping[str, Trajectory], path: Path) -> Path:
     return path
 
 
+#: what the performance columns of `gpi-ros sim` and `gpi-ros analyze` mean (printed under the tables)
+PERFORMANCE_LEGEND = (
+    "gain err: |K - K*| / |K*| (Frobenius) with the gain the controller holds at each phase's end, K* from the "
+    "CARE of that phase's plant; stable: that gain makes the phase's closed loop A - B K asymptotically stable "
+    "(the policy it ends the phase with, not the cost it paid on the way: a large J with 'yes' stabilized late); "
+    "detect delay: from a change of the plant to the learner's first restart after it")
+
+
 def format_table(summary: dict) -> str:
     """Plain-text table: J per phase, gain error, stability and detection delay per controller."""
     phases = summary["phases"]
@@ -43,6 +52,7 @@ def format_table(summary: dict) -> str:
     widths = [max(len(str(r[i])) for r in [heads] + rows) for i in range(len(heads))]
     lines = ["  ".join(h.ljust(w) for h, w in zip(heads, widths)), "  ".join("-" * w for w in widths)]
     lines += ["  ".join(str(v).ljust(w) for v, w in zip(r, widths)) for r in rows]
+    lines.append(textwrap.fill(PERFORMANCE_LEGEND, 110))
     for name, c in summary["controllers"].items():  # a learner that cannot learn says so
         for notice in c.get("stalled") or []:
             lines.append(f"NOTE {name} at t = {notice['t']:.3g} s: {notice['reason']}")

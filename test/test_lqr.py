@@ -5,7 +5,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from gpi_ros.core.errors import ConfigError
-from gpi_ros.core.lqr import care_residual, is_hurwitz, kleinman, lqr, policy_value
+from gpi_ros.core.lqr import care_residual, is_hurwitz, kleinman, lqr, policy_value, unstabilizable_modes
 from plant_sim.models import MassSpringChain
 
 Q4, R1 = np.eye(4), np.eye(1)
@@ -163,3 +163,24 @@ def test_lq_problem_validation_names_the_matrix():
     with pytest.raises(ConfigError) as err:
         lqr(A, np.zeros((3, 1)), Q4, R1)
     assert err.value.field == "B"
+
+
+def test_a_mode_the_input_cannot_reach_is_found_by_the_pbh_test():
+    # 3 unit masses, 4 unit springs: K = [[2,-1,0],[-1,2,-1],[0,-1,2]], modes w^2 = 2 - sqrt2, 2, 2 + sqrt2;
+    # the antisymmetric one (1, 0, -1), w = sqrt2, leaves the middle mass at rest: a force there cannot move it
+    centre = MassSpringChain([1.0, 1.0, 1.0], [1.0, 1.0, 1.0, 1.0], actuated=[2])
+    A, B = centre.linearization()
+    stuck = unstabilizable_modes(A, B)
+    assert stuck.shape == (1,) and stuck[0] == pytest.approx(np.sqrt(2.0) * 1j, abs=1e-9)
+    with pytest.raises(ConfigError) as err:  # (control.lqr returned a gain that leaves it undamped)
+        lqr(A, B, np.eye(6), R1)
+    assert err.value.field == "B" and "not stabilizable" in str(err.value) and "1.414j" in str(err.value)
+    end = MassSpringChain([1.0, 1.0, 1.0], [1.0, 1.0, 1.0, 1.0], actuated=[3])  # every mode moves mass 3
+    assert unstabilizable_modes(*end.linearization()).size == 0
+    # an unreachable mode that decays on its own is stabilizable; one that grows is not
+    assert unstabilizable_modes(np.diag([-1.0, 1.0]), np.array([[0.0], [1.0]])).size == 0
+    assert unstabilizable_modes(np.diag([1.0, -1.0]), np.array([[0.0], [1.0]])) == pytest.approx([1.0])
+    rng = np.random.default_rng(5)  # a random B reaches every mode (with probability one)
+    for _ in range(20):
+        A, B = random_system(rng, 6, 1)
+        assert unstabilizable_modes(A, B).size == 0

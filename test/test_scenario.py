@@ -190,6 +190,38 @@ def test_a_misspelt_required_field_is_named_with_the_likely_one(paper_dict):
     assert err.value.field == "controllers.gpi.sweepz" and "did you mean sweeps?" in str(err.value)
 
 
+def _three_masses(actuated: int, events: list) -> dict:
+    return {"duration": 10.0, "rate_hz": 100.0, "x0": [0.1, 0, 0, 0, 0, 0], "events": events,
+            "plant": {"type": "mass_spring", "masses": [1, 1, 1], "springs": [1, 1, 1, 1], "actuated": [actuated]},
+            "controllers": {"lqr": {"type": "lqr"}}}
+
+
+def test_a_plant_no_input_can_stabilize_is_refused_naming_the_mode():
+    # before: accepted; LQR "0 % gain error, stable NO", GPI "cannot learn ... raise probing.amplitude"
+    with pytest.raises(ConfigError) as err:
+        parse_scenario(_three_masses(2, []))  # the antisymmetric mode (1, 0, -1) leaves mass 2 at rest
+    assert err.value.field == "plant.actuated" and "±1.414j" in str(err.value)
+    parse_scenario(_three_masses(3, []))
+    with pytest.raises(ConfigError) as err:  # k3 = 0 (between masses 2 and 3) cuts masses 1-2 off the force
+        parse_scenario(_three_masses(3, [{"t": 5.0, "set": {"k3": 0.0}}]))
+    assert err.value.field == "events[0].set" and "not stabilizable" in str(err.value)
+
+
+@pytest.mark.parametrize("kind", ["gpi", "offpolicy", "adaptive_lqr"])
+def test_a_learner_starting_from_a_destabilizing_gain_is_refused(paper_dict, kind):
+    # u = +4 x2' pumps energy into the paper's oscillator: A - B K0 has eigenvalues with Re > 0
+    A, B = load_scenario(CONFIG / "paper.yaml").plant.linearization()
+    K0 = np.array([[0.0, 0.0, 0.0, -4.0]])
+    growth = np.max(np.linalg.eigvals(A - B @ K0).real)
+    assert growth > 0
+    paper_dict["controllers"] = {"c": {"type": kind, "initial_gain": K0.tolist()}}
+    with pytest.raises(ConfigError) as err:
+        parse_scenario(paper_dict)
+    assert err.value.field == "controllers.c.initial_gain" and f"{growth:+.3g}" in str(err.value)
+    paper_dict["controllers"] = {"c": {"type": "linear", "K": K0.tolist()}}  # a fixed law may be anything
+    parse_scenario(paper_dict)
+
+
 def test_neither_w0_nor_initial_gain(paper_dict):
     del paper_dict["controllers"]["gpi"]["W0"]
     with pytest.raises(ConfigError) as err:
@@ -270,7 +302,8 @@ def test_lqr_without_stabilizing_solution_is_a_config_error():
             "controllers": {"lqr": {"type": "lqr"}}}
     with pytest.raises(ConfigError) as err:
         parse_scenario(data)
-    assert err.value.field.startswith("controllers.lqr")
+    # the plant itself is refused (for every controller), naming the mode (before: controllers.lqr)
+    assert err.value.field == "plant.B" and "mode(s) at 1 cannot" in str(err.value)
 
 
 @pytest.mark.parametrize("path", [("rate_hz",), ("controllers", "gpi", "T")])

@@ -53,9 +53,46 @@ def check_lq_problem(A, B, Q, R, prefix: str = "") -> tuple[np.ndarray, np.ndarr
     return A, B, Q, R
 
 
+def unstabilizable_modes(A, B, rtol: float = 1e-9) -> np.ndarray:
+    """Eigenvalues of ``A`` that no input through ``B`` can move and that are not asymptotically stable.
+
+    The Popov-Belevitch-Hautus test: ``λ`` (an eigenvalue of ``A``) is uncontrollable when
+    ``rank [A - λI, B] < n``, here when the smallest singular value of ``[A - λI, B]`` is at
+    most ``rtol (‖A‖ + ‖B‖)``; ``(A, B)`` is stabilizable when every uncontrollable ``λ`` has
+    ``Re λ < 0``. An undamped structure's modes sit on the imaginary axis, so a mode the
+    actuator cannot reach (a symmetric chain driven at its centre, a mass cut off by a broken
+    spring) makes the LQ problem of eq. (4)-(5) unsolvable: no gain stabilizes it, learned or
+    designed. Returns those eigenvalues (empty when stabilizable), each conjugate pair once.
+    """
+    A = np.asarray(A, float)
+    B = np.asarray(B, float).reshape(A.shape[0], -1)
+    scale = np.linalg.norm(A, 2) + np.linalg.norm(B, 2)
+    found = []
+    for lam in np.linalg.eigvals(A):
+        if lam.real < -rtol * scale or lam.imag < 0:
+            continue
+        pencil = np.hstack([A - lam * np.eye(A.shape[0]), B])
+        if np.linalg.svd(pencil, compute_uv=False)[-1] <= rtol * scale:
+            found.append(lam)
+    return np.array(found)
+
+
+def describe_modes(modes: np.ndarray) -> str:
+    """``0, ±1.732j`` style text of eigenvalues (conjugate pairs given once, upper half-plane)."""
+    def one(lam: complex) -> str:
+        if abs(lam.imag) <= 1e-9 * max(1.0, abs(lam)):
+            return f"{lam.real:.4g}"
+        return f"{lam.real:.4g} ± {abs(lam.imag):.4g}j" if abs(lam.real) > 1e-9 else f"±{abs(lam.imag):.4g}j"
+    return ", ".join(dict.fromkeys(one(complex(lam)) for lam in modes))
+
+
 def lqr(A, B, Q, R) -> LqrSolution:
     """Optimal LQR gain via python-control's ``control.lqr`` (eq. 4-5)."""
     A, B, Q, R = check_lq_problem(A, B, Q, R)
+    stuck = unstabilizable_modes(A, B)
+    if stuck.size:  # (control.lqr then returns a gain that leaves those modes where they are)
+        raise ConfigError("B", f"(A, B) is not stabilizable: the mode(s) at {describe_modes(stuck)} cannot be "
+                               "moved by the input (PBH test), so no stabilizing LQR solution exists")
     try:
         K, P, E = control.lqr(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:

@@ -43,7 +43,7 @@ from .basis import PolynomialBasis, QuadraticBasis, make_basis
 from .controllers import Controller, LinearFeedback
 from .errors import ConfigError
 from .gpi import GpiConfig, GpiLearner, weights_from_gain
-from .lqr import lqr
+from .lqr import describe_modes, lqr, unstabilizable_modes
 from .offpolicy import OffPolicyConfig, OffPolicyLearner
 from .probing import ProbingConfig, probing_config
 from .sensor import SensorModel
@@ -184,6 +184,7 @@ def parse_scenario(data: Any) -> Scenario:
     check_pd(R, "cost.R")
     x0 = as_vector(data["x0"], "x0", n)
     events = _events(data.get("events") or [], plant, duration)
+    _check_stabilizable(plant, plant_config, events)
     sensor_config = dict(_mapping(data.get("sensor") or {}, "sensor"))
     _keys(sensor_config, "sensor", required=set(), optional={"noise_std", "drop_rate", "seed"})
     sensor = SensorModel(**sensor_config)
@@ -192,8 +193,36 @@ def parse_scenario(data: Any) -> Scenario:
                         Q=Q, R=R, x0=x0, events=events, controllers=controllers, plant_config=plant_config,
                         sensor=sensor, source=dict(data))
     for spec in controllers:  # every matrix checked now, before any simulation
-        build_controller(spec, scenario)
+        _check_initial_policy(spec, build_controller(spec, scenario), plant)
     return scenario
+
+
+#: controller types whose initial gain is the admissible policy their iterations start (and restart) from
+LEARNER_TYPES = ("gpi", "offpolicy", "adaptive_lqr")
+
+
+def _check_initial_policy(spec: ControllerSpec, controller: Controller, plant: Plant) -> None:
+    """Refuse a learner whose initial policy ``u = -K0 x`` does not stabilize the nominal plant.
+
+    Policy iteration (eq. 12-13; Vrabie & Lewis 2009) evaluates each policy by the cost it
+    accrues, which is finite only for an admissible (stabilizing) one, and the learners fall
+    back on ``K0`` after a detected change: a destabilizing ``K0`` is no starting point and no
+    safe policy. Checked on the plant's model (its linearization at 0 for a nonlinear one) when
+    the initial policy is linear.
+    """
+    model = plant.linearization()
+    if spec.type not in LEARNER_TYPES or model is None or controller.policy_gain is None:
+        return  # (a policy that is not linear, e.g. a polynomial basis's, is not checked either)
+    A, B = model
+    K0 = np.asarray(controller.policy_gain, float)
+    growth = float(np.max(np.linalg.eigvals(A - B @ K0).real))
+    if growth >= 0.0:
+        field = "W0" if spec.options.get("W0") is not None else "initial_gain"
+        raise ConfigError(f"controllers.{spec.name}.{field}",
+                          f"the initial policy u = -K0 x, K0 = {np.array2string(K0, precision=4)}, does not "
+                          f"stabilize the plant (max Re eig(A - B K0) = {growth:+.3g}): policy iteration needs an "
+                          "admissible initial policy, and the learner falls back on it after a change; give a "
+                          "stabilizing gain (a damping law such as the paper's u = -4 x2' where it applies)")
 
 
 PLANT_TYPES = ("mass_spring", "linear", "duffing_chain")
@@ -353,6 +382,31 @@ def _keys(mapping: Mapping[str, Any], where: str, required: set[str], optional: 
     missing = sorted(required - set(mapping))
     if missing:
         raise ConfigError(f"{prefix}{missing[0]}", "required field is missing")
+
+
+def _check_stabilizable(plant: Plant, config: Mapping[str, Any], events: tuple[PlantEvent, ...]) -> None:
+    """Refuse a plant (or the plant an event leaves) whose linear model has a mode no input can
+    reach and that is not asymptotically stable (:func:`~gpi_ros.core.lqr.unstabilizable_modes`):
+    no controller stabilizes it, and a learner would only report refused windows.
+    A nonlinear plant (no linear model) is not checked."""
+    field = "plant.actuated" if config.get("type") == "mass_spring" else "plant.B"
+    current, where = plant, field
+    for i in range(len(events) + 1):
+        if i > 0:
+            current, where = current.with_parameters(events[i - 1].set), f"events[{i - 1}].set"
+        model = current.linearization()
+        if model is None:
+            return
+        stuck = unstabilizable_modes(*model)
+        if stuck.size:
+            hint = ("choose an actuated mass that every mode moves (a symmetric chain driven at its centre "
+                    "cannot damp its antisymmetric modes)" if where == "plant.actuated" else
+                    "the input must reach every mode that is not already damped" if where == "plant.B" else
+                    "after this change the input no longer reaches every mode (a mass cut off by a spring "
+                    "set to 0?)")
+            raise ConfigError(where, f"the plant is not stabilizable: its mode(s) at {describe_modes(stuck)} cannot "
+                                     f"be moved by the input (PBH test), so no controller, learned or designed, "
+                                     f"stabilizes it; {hint}")
 
 
 def _events(items: Any, plant: Plant, duration: float) -> tuple[PlantEvent, ...]:
