@@ -125,7 +125,7 @@ nftables:
 	else echo "note: nft is not installed and this is not a root apt machine: the emulated-hosts tests will be skipped"; fi
 
 test: bootstrap nftables
-	@$(WITH_DOMAIN_ID) set -x; $(VPY) -m pytest -q test $(PYTEST_ARGS)
+	@$(WITH_DOMAIN_ID) set -x; $(VPY) -m pytest -q --durations=25 test $(PYTEST_ARGS)
 
 demo: bootstrap
 	@$(WITH_DOMAIN_ID) set -x; $(VENV)/bin/gpi-ros demo $(DEMO_ARGS)

@@ -55,7 +55,9 @@ def format_table(summary: dict) -> str:
     lines.append(textwrap.fill(PERFORMANCE_LEGEND, 110))
     for name, c in summary["controllers"].items():  # a learner that cannot learn says so
         for notice in c.get("stalled") or []:
-            lines.append(f"NOTE {name} at t = {notice['t']:.3g} s: {notice['reason']}")
+            again = notice.get("learned_again_t")
+            lines.append(f"NOTE {name} at t = {notice['t']:.3g} s: {notice['reason']}"
+                         + ("" if again is None else f" [it learned again: an update accepted at t = {again:.3g} s]"))
     return "\n".join(lines)
 
 

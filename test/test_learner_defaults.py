@@ -90,6 +90,8 @@ def test_without_probing_the_well_damped_plant_is_refused_and_the_learner_says_s
     assert "not enough excitation" in stalled[0].reason and "probing is off" in stalled[0].reason
     s = summarize(scenario, {"gpi": traj})["controllers"]["gpi"]
     assert s["stalled"][0]["reason"] == stalled[0].reason
+    updates = [e.t for e in traj.events if e.kind == "update" and e.t > stalled[0].t]
+    assert s["stalled"][0]["learned_again_t"] == (updates[0] if updates else None)
 
 
 def test_default_window_rule():

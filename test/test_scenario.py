@@ -136,6 +136,7 @@ BAD = [
     (("events", 0, "t"), 60.0, "events[0].t"),
     (("events", 0, "t"), 75.0, "events[0].t"),
     (("events", 0, "reset_state"), "yes", "events[0].reset_state"),
+    (("events", 0, "t"), 30.0004, "events[0].t"),  # off the 1 kHz grid (was rounded up to 30.001 silently)
     (("events",), {"t": 30.0}, "events"),
     (("controllers", "gpi", "initial_gain"), [[0, 0, 0, 4]], "controllers.gpi.W0"),        # both given
     (("plant", "type"), "beam", "plant.type"),

@@ -185,6 +185,9 @@ def test_model_free_learner_defaults_learn_each_phase(name, controller, request)
     full = name in FULL_LENGTH
     summary, traj = _run_fast(name, controller, full_length=full)
     check_learns_each_phase(summary, controller)
+    for notice in summary["controllers"][controller]["stalled"]:  # a "cannot learn" note says if it learned again
+        later = [e.t for e in traj.events if e.kind == "update" and e.t > notice["t"]]
+        assert notice["learned_again_t"] == (min(later) if later else None)
     if load(name)["plant"]["type"] != "duffing_chain":
         check_every_applied_gain_stabilizes(load(name) if full else fast(load(name), controller), traj)
 

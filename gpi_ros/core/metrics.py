@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .events import REJECTED, RESTART, STALLED
+from .events import REJECTED, RESTART, STALLED, UPDATE
 from .lqr import is_hurwitz, lqr
 from .runner import Trajectory
 from .scenario import Scenario
@@ -122,7 +122,10 @@ def summarize_trajectory(traj: Trajectory, phases: list[Phase], Q: np.ndarray, R
         "detection_delay_s": delays,
         "final_gain": None if traj.final_gain is None else traj.final_gain.tolist(),
         "final_P": None if traj.final_P is None else traj.final_P.tolist(),
-        "stalled": [{"t": e.t, "reason": e.reason} for e in traj.events if e.kind == STALLED],
+        # each notice with the first accepted update after it (None: it never learned again)
+        "stalled": [{"t": e.t, "reason": e.reason,
+                     "learned_again_t": next((u.t for u in traj.events if u.kind == UPDATE and u.t > e.t), None)}
+                    for e in traj.events if e.kind == STALLED],
         "events": [{"t": e.t, "kind": e.kind, "residual": _finite_or_none(e.residual),
                     "residual_normalized": _finite_or_none(e.residual_normalized),
                     "cond_phi": _finite_or_none(e.cond_phi), "reason": e.reason} for e in traj.events],

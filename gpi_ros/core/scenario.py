@@ -184,6 +184,12 @@ def parse_scenario(data: Any) -> Scenario:
     check_pd(R, "cost.R")
     x0 = as_vector(data["x0"], "x0", n)
     events = _events(data.get("events") or [], plant, duration)
+    for i, event in enumerate(events):  # (the simulators apply an event at the first sample at or after it)
+        steps = event.t * rate_hz
+        if abs(steps - round(steps)) > 1e-6:
+            raise ConfigError(f"events[{i}].t", f"{event.t:g} s is not on the sample grid of rate_hz = {rate_hz:g} "
+                              f"(period {1 / rate_hz:g} s): it would apply at t = {math.ceil(steps - 1e-6) / rate_hz:g}"
+                              f" s; give a multiple of the period")
     _check_stabilizable(plant, plant_config, events)
     sensor_config = dict(_mapping(data.get("sensor") or {}, "sensor"))
     _keys(sensor_config, "sensor", required=set(), optional={"noise_std", "drop_rate", "seed"})

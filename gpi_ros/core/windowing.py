@@ -252,8 +252,9 @@ class WindowedLearner(ABC):
             else:
                 return None  # probing was just switched on: give it the windows
         else:
-            help_text = ("the fits are not plausible: check that initial_gain/W0 stabilizes the plant; for a "
-                         "noisy sensor set filter_tau, memory and noise_floor")
+            help_text = ("the fits are not plausible: the data do not come from one plant under a stabilizing "
+                         "policy (a plant that changes while it is learned, e.g. a drift; or an initial_gain/W0 that "
+                         "does not stabilize it); for a noisy sensor set filter_tau, memory and noise_floor")
         self._stall_said = True
         self.stalled_reason = (f"cannot learn: {self._refused_in_row} windows in a row refused (last: {problem}); "
                                f"{help_text}")
