@@ -135,6 +135,35 @@ def paper_table() -> list[str]:
     return lines
 
 
+SEEDS = range(8)
+
+
+def seed_table() -> list[str]:
+    """J[30,60] / V*_d of the defaults over the probing seeds, with and without the detector's rise rule.
+
+    The probing signal's seed changes only the excitation's realization; the spread over seeds is
+    what one figure at the default seed (0) can be off by.
+    """
+    scenario = load_scenario(ROOT / "config" / "recommended.yaml")
+    lines = ["| learner | detect_rise | " + " | ".join(f"seed {k}" for k in SEEDS) + " | mean |",
+             "|---|---|" + "---|" * (len(SEEDS) + 1)]
+    for name in ("gpi", "offpolicy"):
+        for rise in (0.0, 100.0):
+            ratios = []
+            for seed in SEEDS:
+                data = copy.deepcopy(scenario.source)
+                entry = data["controllers"][name]
+                data["controllers"] = {name: {**entry, "detect_rise": rise,
+                                              "probing": {**entry.get("probing", {}), "seed": seed}}}
+                one = parse_scenario(data)
+                traj = simulate(one, build_controller(one.controller(name), one), name)
+                s = summarize(one, {name: traj})["controllers"][name]
+                ratios.append(s["J_phases"][1]["J"] / s["optimal_cost_from_phase_start"][1])
+            lines.append(f"| {name} | {rise:g} | " + " | ".join(f"{r:.3f}" for r in ratios)
+                         + f" | {np.mean(ratios):.3f} |")
+    return lines
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--suite", type=Path, default=ROOT / "config" / "suite")
@@ -142,6 +171,8 @@ def main() -> int:
     args = parser.parse_args()
     print("## Paper experiment: defaults against the previous recommendation\n")
     print("\n".join(paper_table()))
+    print("\n### J[30,60] / V*_d over the probing seeds (goal 7: <= 1.2)\n")
+    print("\n".join(seed_table()), flush=True)
     plants = regression_plants()
     if args.suite.is_dir():
         plants.update(suite_plants(args.suite))

@@ -29,6 +29,7 @@ controllers:
     n: 30
     delta1: 1.0e-10
     delta2: 1.0
+    detect_rise: 0      # the paper's rule: delta2 alone (no rise over the residual's own level)
     sweeps: 1
     eager: false
     probing: {kind: none}
@@ -56,6 +57,7 @@ controllers:
     T: 2.0
     n: 40
     delta2: 0.1
+    detect_rise: 0
     eager: false
     initial_gain: [[0.0, 0.0, 0.0, 4.0]]
     probing: {kind: sines, amplitude: 0.05, duration: 4.0, components: 8, f_min: 0.1, f_max: 5.0, seed: 1,

@@ -36,6 +36,7 @@
     learner.delta2: 1.0
     learner.mode: robust
     learner.sweeps: 1
+    learner.detect_rise: 0.0
     learner.eager: false
     learner.probing.kind: none
 /lqr/plant_sim:

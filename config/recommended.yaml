@@ -38,6 +38,7 @@ controllers:
     T: 3.3
     n: 30
     delta2: 0.1
+    detect_rise: 0      # as recommended then: delta2 alone
     sweeps: 20
     eager: false
     probing: {kind: none}

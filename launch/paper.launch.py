@@ -1,8 +1,10 @@
-"""ros2 launch gpi_ros paper.launch.py [clock_mode:=realtime|lockstep] [record:=true] [layout:=composed|per_plant|separate]
+"""ros2 launch gpi_ros paper.launch.py [clock_mode:=realtime|lockstep] [rate_hz:=HZ] [record:=true] [layout:=composed|per_plant|separate]
 [scenario:=FILE] [controllers:=gpi,lqr] [out:=DIR]
 
 The paper experiment on a full ROS 2 install, as `gpi-ros launch` runs it: GPI and LQR side by
-side, each driving its own plant (namespaces /gpi and /lqr). The node parameters are generated
+side, each driving its own plant (namespaces /gpi and /lqr). In real time at 100 Hz by default
+(`rate_hz:=`), the rate `make demo` holds on 2 cores with the recorder (1 kHz, the scenario's,
+missed 75-90 % of its periods here); lockstep at the scenario's 1 kHz. The node parameters are generated
 from the scenario (default: the package's config/paper.yaml) into `<out>/params.yaml`, the same
 values config/paper_params.yaml holds for `ros2 run`. The scenario's events (k3 -> 0.3 N/m with a
 state reset at t = 30 s of simulation time) are scheduled on every plant through its
@@ -31,13 +33,17 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from gpi_ros.core.scenario import load_scenario
+from gpi_ros.cli import DEMO_RATE_HZ
+from gpi_ros.core.scenario import load_scenario, parse_scenario
 from gpi_ros.launcher import plant_manifests, recorder_arguments, write_manifest
 from gpi_ros.stack import build_stack
 
 LAYOUTS = ("composed", "per_plant", "separate")
 ARGUMENTS = {
-    "clock_mode": ("realtime", "realtime (wall-clock, 1 kHz) or lockstep (deterministic, as fast as possible)"),
+    "clock_mode": ("realtime", "realtime (wall-clock) or lockstep (deterministic, as fast as possible)"),
+    "rate_hz": ("", f"control rate in Hz (default: {DEMO_RATE_HZ:g} in real time, the rate `gpi-ros demo` holds side "
+                    "by side with the recorder on 2 cores, README 'Real time on this machine'; the scenario's, "
+                    "1 kHz for the paper, in lockstep)"),
     "record": ("false", "true: record every plant's topics with the project's recorder into <out>/bag"),
     "layout": ("composed", "composed (all nodes in one process: holds real time), per_plant (a process per plant "
                            "with its controllers) or separate (a process per node)"),
@@ -61,6 +67,12 @@ def _run(context):
     if arg["layout"] not in LAYOUTS:
         raise ValueError(f"layout: expected one of {', '.join(LAYOUTS)}, got {arg['layout']!r}")
     scenario = load_scenario(scenario_file)
+    try:
+        rate = float(arg["rate_hz"]) if arg["rate_hz"] else DEMO_RATE_HZ if arg["clock_mode"] == "realtime" else None
+    except ValueError:
+        raise ValueError(f"rate_hz: expected a rate in Hz, got {arg['rate_hz']!r}") from None
+    if rate is not None:  # (validated as the file's own rate: events on its sample grid, T/n >= one period)
+        scenario = parse_scenario({**scenario.source, "rate_hz": rate})
     stack = build_stack(scenario, clock_mode=arg["clock_mode"], controllers=arg["controllers"].split(","),
                         extra_subscribers=1 if record else 0)
     for spec in stack.nodes:  # sample 0 waits for `gpi-ros schedule` (a plant started first could pass an event)
@@ -70,7 +82,7 @@ def _run(context):
     run_dir.mkdir(parents=True, exist_ok=True)
     params = stack.write_params(run_dir / "params.yaml")
     actions = [LogInfo(msg=f"gpi_ros: {scenario.name}, {', '.join(stack.controllers)} side by side, "
-                           f"{stack.clock_mode}, {arg['layout']}; parameters {params}")]
+                           f"{stack.clock_mode} at {scenario.rate_hz:g} Hz, {arg['layout']}; parameters {params}")]
     if record:
         bag = run_dir / "bag"
         if bag.exists():

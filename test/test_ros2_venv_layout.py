@@ -45,7 +45,7 @@ def test_share_directory_is_real_directories_with_file_links():
     assert not any(Path(d).is_symlink() for d, _, _ in os.walk(share))
     done = _ros2("launch", "gpi_ros", "paper.launch.py", "--show-args")
     assert done.returncode == 0, done.stderr
-    for name in ("clock_mode", "record", "layout", "scenario", "controllers", "out"):
+    for name in ("clock_mode", "rate_hz", "record", "layout", "scenario", "controllers", "out"):
         assert f"'{name}':" in done.stdout
 
 

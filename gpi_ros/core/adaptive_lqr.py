@@ -72,8 +72,13 @@ class AdaptiveLqrConfig:
         Largest accepted condition number of the normalized regressor (excitation check).
     tol
         Relative gain change below which a decision is not reported (the estimate is settled).
-    delta2, detect_consecutive, noise_floor
-        Change detection on the normalized prediction error (module docstring).
+    delta2, detect_consecutive, detect_rise, noise_floor
+        Change detection on the normalized prediction error (module docstring). ``detect_rise``
+        is the learners' rise rule (:class:`~gpi_ros.core.detection.ChangeDetector`), default 0
+        here (``delta2`` alone): with 100 this learner restarts during chain4_drift's drift
+        instead of after it, its forgetting keeps the drift's rows and it ends the constant phase
+        after the drift 9.7 % off K* (1.3e-5 % with 0; its J there 0.049 against 0.121), while its
+        step detections are already 0.10-0.60 s with ``delta2`` (docs/suite.md).
     probing
         :class:`~gpi_ros.core.probing.ProbingConfig`; default (None): :data:`RESTART_PROBING`
         (0.05 N sines for 4 s after every (re)start) for ``model: AB``, none for ``model: A``.
@@ -92,6 +97,7 @@ class AdaptiveLqrConfig:
     tol: float = 1e-6
     delta2: float = 0.1
     detect_consecutive: int = 2
+    detect_rise: float = 0.0
     noise_floor: float = 0.0
     probing: ProbingConfig | None = None
     max_gap: float | None = None
@@ -116,6 +122,7 @@ class AdaptiveLqrConfig:
                        delta2=positive(self.delta2, "delta2"),
                        detect_consecutive=integer(self.detect_consecutive, "detect_consecutive", minimum=1),
                        noise_floor=positive(self.noise_floor, "noise_floor", allow_zero=True),
+                       detect_rise=positive(self.detect_rise, "detect_rise", allow_zero=True),
                        probing=probing.resolved(T, 1),
                        max_gap=T / n if self.max_gap is None else positive(self.max_gap, "max_gap"))
 
@@ -170,7 +177,7 @@ class AdaptiveLqr(WindowedLearner):
         self._P = np.zeros((n, n))
         self.iteration = 0
         self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor,
-                                        0.0)
+                                        0.0, rise=self.config.detect_rise)
 
     # ------------------------------------------------------------------ policy
     @property
@@ -248,8 +255,7 @@ class AdaptiveLqr(WindowedLearner):
             err = y - z @ self._theta
             eps = float(np.sqrt(err @ err))
             if self._detector.update(eps, scale):
-                reason = (f"change detected: |y_l - Θ'z_l|/|Δx_l| = {self._detector.last_ratio:.3g} > delta2 = "
-                          f"{self.config.delta2:g} on {self._detector.above} sub-intervals in a row")
+                reason = self._detector.reason("|y_l - Θ'z_l|/|Δx_l|")
                 return [self._restart(t, reason, eps, self._detector.last_ratio)], True
         self._G = self._lam * self._G + np.outer(z, z)
         self._H = self._lam * self._H + np.outer(z, y)
@@ -290,7 +296,7 @@ class AdaptiveLqr(WindowedLearner):
                                float("nan"), cond)
         first = self._theta is None
         self._theta = theta
-        self._detector.reset()
+        self._detector.new_estimate()
         change = float(np.linalg.norm(K - self._K) / max(np.linalg.norm(K), np.finfo(float).tiny))
         self._K, self._P = K, P
         if not first and change <= self.config.tol:
@@ -306,7 +312,7 @@ class AdaptiveLqr(WindowedLearner):
         self._theta = None
         self._K = self.K0.copy()
         self._P = np.zeros_like(self._P)
-        self._detector.reset()
+        self._detector.new_estimate()
         self.probing.restart(t)
         return LearnerEvent(t=t, iteration=self.iteration, kind=RESTART, reason=reason, residual=residual,
                             residual_normalized=normalized, cond_phi=float("nan"), weights=self.weights,

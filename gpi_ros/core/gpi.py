@@ -153,6 +153,11 @@ class GpiConfig:
         Largest accepted ``cond(Φ̂)`` (``robust`` only).
     detect_consecutive
         Sub-intervals in a row above ``delta2`` that mean a change (``robust`` only).
+    detect_rise
+        κ of the rise rule (:class:`~gpi_ros.core.detection.ChangeDetector`): a change is also
+        flagged when the normalized residual exceeds κ times its median over the last 8
+        sub-intervals under the current estimate (never below 1e-3, never above ``delta2``);
+        0 = ``delta2`` alone, the paper's rule. Default 100 (``robust`` only).
     noise_floor
         Absolute cost added to each sub-interval's normalizer, for noisy sensors.
     noise_sigmas
@@ -205,6 +210,7 @@ class GpiConfig:
     sweep_tol: float = 1e-9
     cond_max: float = 1e8
     detect_consecutive: int = 2
+    detect_rise: float = 100.0
     noise_floor: float = 0.0
     noise_sigmas: float = 3.0
     filter_tau: float = 0.0
@@ -247,6 +253,7 @@ class GpiConfig:
             detect_consecutive=integer(self.detect_consecutive, "detect_consecutive", minimum=1),
             noise_floor=positive(self.noise_floor, "noise_floor", allow_zero=True),
             noise_sigmas=positive(self.noise_sigmas, "noise_sigmas", allow_zero=True),
+            detect_rise=positive(self.detect_rise, "detect_rise", allow_zero=True),
             filter_tau=positive(self.filter_tau, "filter_tau", allow_zero=True),
             probing=probing,
             min_window_cost=positive(self.min_window_cost, "min_window_cost", allow_zero=True),
@@ -380,7 +387,7 @@ class GpiLearner(WindowedLearner):
         self.weights = self.W0.copy()          # policy weights: u = -½R⁻¹D(x)'W
         self._value_of: np.ndarray | None = None  # W is the value of μ_E with these E; None: no estimate
         self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor,
-                                        self.config.noise_sigmas)
+                                        self.config.noise_sigmas, rise=self.config.detect_rise)
         self._Rinv_Bt = self._Rinv @ self.B.T if self.B is not None else None
         self._K0_norm = (float(np.linalg.norm(self._Rinv_Bt @ basis.to_matrix(self.W0))) if self._linear else 0.0)
         self._set_gain()
@@ -429,7 +436,7 @@ class GpiLearner(WindowedLearner):
         """
         self.weights = as_vector(weights, "weights", self.L).copy()  # (own array: never changed in place)
         self._value_of = None
-        self._detector.reset()
+        self._detector.new_estimate()
         self._set_gain()
 
     def notify_state_reset(self, t: float) -> list[LearnerEvent]:
@@ -644,7 +651,7 @@ class GpiLearner(WindowedLearner):
         self._episode_restart(t)
         self.weights = self.W0.copy()
         self._value_of = None
-        self._detector.reset()
+        self._detector.new_estimate()
         self._set_gain()
         return self._event(t, RESTART, reason, residual, normalized, cond)
 
@@ -762,7 +769,7 @@ class GpiLearner(WindowedLearner):
         self.weights, self._value_of, fit = accepted  # (fresh arrays, never changed in place)
         cond = fit.cond
         self.iteration += 1
-        self._detector.reset()
+        self._detector.new_estimate()
         self._set_gain()
         self._accepted(t, self._K)
         note = f"; sweeps stopped: {problem}" if problem else ""

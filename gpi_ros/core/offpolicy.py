@@ -42,6 +42,7 @@ from .validation import as_matrix, check_pd, check_psd, integer, positive
 from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
 
 _NOT_PD = "value not positive definite"
+_IMPLAUSIBLE = "implausible fit:"
 
 
 @dataclass(frozen=True)
@@ -59,12 +60,19 @@ class OffPolicyConfig:
         Largest accepted condition number of the stacked equations (rank condition); 1e8, GPI's:
         the rows carry the trapezoidal rule's O(h²) error, and fits at cond 1e9-1e10 were wrong
         on the 4- to 6-mass chains at 1 kHz (docs/algorithm.md, section 4).
-    delta2, detect_consecutive, noise_floor
-        Change detection, as for the GPI learner (normalized per sub-interval).
+    delta2, detect_consecutive, detect_rise, noise_floor
+        Change detection, as for the GPI learner (normalized per sub-interval; ``detect_rise``
+        default 100, 0 = ``delta2`` alone).
     memory
         Windows of rows used by each fit (up to ``max(memory, 4)`` windows since the (re)start
         until the first accepted fit, and for a window whose last ``memory`` windows fail the rank
         condition while no second fit has confirmed the first).
+    monotone_tol
+        Largest relative rise of the value between two policy iterations of a fit,
+        ``max eig(P_{i+1} - P_i) / max eig(P_i)``. Kleinman's iteration on the data of one plant
+        never raises it (measured on the suite's linear plants: at most 2e-5); rows of several
+        plants do (a fit across chain4_drift's 10 s drift: 0.29), and such a fit's gain can
+        destabilize the plant at its end. A fit that breaks it is refused whole. Default 1e-3.
     filter_tau
         Time constant (s) of the data prefilter (:mod:`gpi_ros.core.prefilter`); 0 = off.
     excitation_min
@@ -87,9 +95,11 @@ class OffPolicyConfig:
     cond_max: float = 1e8
     delta2: float = 0.05
     detect_consecutive: int = 2
+    detect_rise: float = 100.0
     noise_floor: float = 0.0
     noise_sigmas: float = 3.0
     memory: int = 1
+    monotone_tol: float = 1e-3
     excitation_min: float = 1e-3
     filter_tau: float = 0.0
     probing: ProbingConfig = field(default_factory=ProbingConfig)
@@ -113,7 +123,9 @@ class OffPolicyConfig:
                        detect_consecutive=integer(self.detect_consecutive, "detect_consecutive", minimum=1),
                        noise_floor=positive(self.noise_floor, "noise_floor", allow_zero=True),
                        noise_sigmas=positive(self.noise_sigmas, "noise_sigmas", allow_zero=True),
+                       detect_rise=positive(self.detect_rise, "detect_rise", allow_zero=True),
                        memory=integer(self.memory, "memory", minimum=1),
+                       monotone_tol=positive(self.monotone_tol, "monotone_tol", allow_zero=True),
                        probing=probing.resolved(T, LEARN_WINDOWS),
                        excitation_min=positive(self.excitation_min, "excitation_min", allow_zero=True),
                        filter_tau=positive(self.filter_tau, "filter_tau", allow_zero=True),
@@ -166,7 +178,7 @@ class OffPolicyLearner(WindowedLearner):
         self.weights = np.zeros(self.L)
         self._fit: tuple[np.ndarray, np.ndarray] | None = None  # (K evaluated, z) of the last accepted fit
         self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor,
-                                        self.config.noise_sigmas)
+                                        self.config.noise_sigmas, rise=self.config.detect_rise)
 
     # ------------------------------------------------------------------ policy
     @property
@@ -289,7 +301,7 @@ class OffPolicyLearner(WindowedLearner):
                               S.window[S.ptr - S.count : S.ptr])
         self._K = self.K0.copy()
         self._fit = None
-        self._detector.reset()
+        self._detector.new_estimate()
         self._episode_restart(t)
         return self._event(t, RESTART, reason, residual, normalized, float("nan"))
 
@@ -361,7 +373,7 @@ class OffPolicyLearner(WindowedLearner):
         self.weights = z[: self.L].copy()
         self._K = K_next.copy()
         self.iteration += 1
-        self._detector.reset()
+        self._detector.new_estimate()
         self._accepted(t, self._K)
         note = f"; stopped: {problem}" if problem else ""
         prefix = f"early fit on {min(self._rows.count, recent)} rows: " if early else ""
@@ -401,6 +413,14 @@ class OffPolicyLearner(WindowedLearner):
             if not np.all(np.isfinite(z)) or np.min(np.linalg.eigvalsh(P)) <= 0.0:
                 problem = f"{_NOT_PD} (evaluated gain not stabilizing)"
                 break
+            if accepted is not None:  # Kleinman: P_{i+1} <= P_i on the data of one plant
+                P_prev = self.basis.to_matrix(accepted[1][: self.L])
+                rise = float(np.max(np.linalg.eigvalsh(P - P_prev)))
+                if rise > self.config.monotone_tol * float(np.max(np.linalg.eigvalsh(P_prev))):
+                    # rows of several plants (a drift, a change the detector has not seen yet) or noise:
+                    # no gain from this fit, not even the iterations before
+                    return None, (f"{_IMPLAUSIBLE} value rose by {rise:.3g} between policy iterations: not policy "
+                                  "improvement (data of a changing plant, or noise?)"), iterations, False
             K_next = z[self.L :].reshape(self.m, self.n_states)
             iterations += 1
             accepted = (K, z, K_next, fit)

@@ -55,6 +55,8 @@ LEARNER_PARAMS = {
     "sweep_tol": (_DEFAULTS.sweep_tol, "robust: relative weight change that ends the sweeps"),
     "cond_max": (_DEFAULTS.cond_max, "robust: largest accepted cond(Phi)"),
     "detect_consecutive": (_DEFAULTS.detect_consecutive, "robust: sub-intervals above delta2 that mean a change"),
+    "detect_rise": (_DEFAULTS.detect_rise, "robust: a residual this many times its own level also means a change "
+                                           "(0 = delta2 only, the paper's rule)"),
     "noise_floor": (_DEFAULTS.noise_floor, "robust: absolute cost added to the detection normalizer"),
     "min_window_cost": (_DEFAULTS.min_window_cost, "robust: smallest accepted window cost"),
     "memory": (_DEFAULTS.memory, "robust: windows of rows used by each fit"),
@@ -76,8 +78,10 @@ OFFPOLICY_PARAMS = {
     "cond_max": (_OFF.cond_max, "largest accepted condition number (rank condition)"),
     "delta2": (_OFF.delta2, "change detection threshold (normalized per sub-interval)"),
     "detect_consecutive": (_OFF.detect_consecutive, "sub-intervals above delta2 that mean a change"),
+    "detect_rise": (_OFF.detect_rise, "a residual this many times its own level also means a change (0 = delta2 only)"),
     "noise_floor": (_OFF.noise_floor, "absolute cost added to the detection normalizer"),
     "memory": (_OFF.memory, "windows of rows used by each fit"),
+    "monotone_tol": (_OFF.monotone_tol, "largest relative value rise between two policy iterations of a fit"),
     "excitation_min": (_OFF.excitation_min, "smallest off-policy input energy ratio of a fitted window"),
     "noise_sigmas": (_OFF.noise_sigmas, "noise spreads added to the detection normalizer"),
     "filter_tau": (_OFF.filter_tau, "data prefilter time constant (s), 0 = off"),
@@ -94,6 +98,8 @@ ADAPTIVE_PARAMS = {
     "tol": (_ADAPTIVE.tol, "relative gain change below which a decision is not reported"),
     "delta2": (_ADAPTIVE.delta2, "change detection threshold on the normalized prediction error"),
     "detect_consecutive": (_ADAPTIVE.detect_consecutive, "sub-intervals above delta2 that mean a change"),
+    "detect_rise": (_ADAPTIVE.detect_rise, "a prediction error this many times its own level also means a change "
+                                           "(0, the default here: delta2 only)"),
     "noise_floor": (_ADAPTIVE.noise_floor, "added to the detection normalizer |dx|"),
 }
 _PROBE = ProbingConfig()
