@@ -28,7 +28,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
     scenario = _load_scenario(args)
     names = args.controllers.split(",") if args.controllers else None
-    out = Path(args.out)
+    out = Path(args.out) if args.out else Path("runs") / scenario.name
     out.mkdir(parents=True, exist_ok=True)
     trajs = run_scenario(scenario, names=names, chunked=not args.per_sample,
                          progress=None if args.quiet else stderr_progress)
@@ -83,6 +83,14 @@ def _scenario_stack(args: argparse.Namespace, clock_mode: str, extra_subscribers
     for text in stack.override(args.param or []):
         print(f"gpi-ros: note: --param {text}: not among the parameters the stack sets (a node default, "
               "or a name the node does not declare and ignores)", file=sys.stderr)
+    durations = {float(spec.parameters["duration"]) for spec in stack.nodes
+                 if spec.executable == "plant_sim" and float(spec.parameters.get("duration", 0.0)) > 0.0}
+    shorter = min(durations, default=scenario.duration)
+    if shorter < scenario.duration:  # e.g. --param plant_sim:duration=10
+        late = [f"{ev.t:g} s" for ev in scenario.events if ev.t >= shorter]
+        print(f"gpi-ros: note: the plants run {shorter:g} s (--param), not the scenario's {scenario.duration:g} s"
+              + (f": its events at {', '.join(late)} will not happen" if late else "")
+              + "; progress and the analysis still count the scenario's duration", file=sys.stderr)
     return stack
 
 
@@ -126,11 +134,14 @@ def _add_process_options(parser: argparse.ArgumentParser, default: str) -> None:
 def _cmd_launch(args: argparse.Namespace) -> int:
     from gpi_ros.launcher import default_run_dir, launch
 
-    stack = _scenario_stack(args, "lockstep" if args.fast else args.clock_mode, 0 if args.no_record else 1)
+    clock_mode = "lockstep" if args.fast else args.clock_mode
+    if args.rate is None and clock_mode == "realtime":
+        args.rate = DEMO_RATE_HZ
+    stack = _scenario_stack(args, clock_mode, 0 if args.no_record else 1)
     _use_sched_fifo(args.sched_fifo)
     run_dir = Path(args.out) if args.out else default_run_dir(stack.scenario.name)
-    print(f"launching {len(stack.nodes)} nodes ({stack.layout}, {stack.clock_mode}) into {run_dir}",
-          file=sys.stderr)
+    print(f"launching {len(stack.nodes)} nodes ({stack.layout}, {stack.clock_mode} at {stack.scenario.rate_hz:g} Hz) "
+          f"into {run_dir}", file=sys.stderr)
     result = launch(stack, run_dir, record=not args.no_record, processes=_processes(args), executor_kind=args.executor)
     print(f"finished in {result.wall_time:.1f} s", file=sys.stderr)
     for line in result.missed_warnings() + result.recording_warnings():
@@ -286,7 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser("sim", help="run a scenario offline (no ROS) and write summary, trajectories, figures")
     sim.add_argument("scenario", help="scenario YAML, e.g. config/paper.yaml")
-    sim.add_argument("--out", "-o", required=True, help="output directory")
+    sim.add_argument("--out", "-o", default=None, help="output directory (default runs/<scenario name>)")
     sim.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate (default: the scenario's)")
     sim.add_argument("--controllers", help="comma-separated subset of the scenario's controllers")
     sim.add_argument("--per-sample", action="store_true",
@@ -304,7 +315,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_stack_options(launch)
     launch.add_argument("--clock-mode", choices=("realtime", "lockstep"), default="realtime")
     launch.add_argument("--fast", action="store_true", help="lockstep: deterministic, as fast as possible")
-    launch.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate (default: the scenario's)")
+    launch.add_argument("--rate", type=float, default=None, metavar="HZ",
+                        help=f"control rate (default: {DEMO_RATE_HZ:g} Hz in real time, as gpi-ros demo and "
+                             "paper.launch.py: the rate this 2-core machine holds side by side with the recorder; "
+                             "the scenario's in lockstep)")
     launch.add_argument("--sched-fifo", type=int, default=None, metavar="PRIO",
                         help="run the node processes under SCHED_FIFO at PRIO (1-99; needs root or CAP_SYS_NICE; "
                              "default: GPI_ROS_SCHED_FIFO, else normal scheduling)")

@@ -127,7 +127,7 @@ class Testbed:
                                                                       for r in roles):
             raise ValueError(f"roles: expected 2 or more distinct lower-case names (<= 12 chars), got {list(roles)}")
         if discovery not in DISCOVERY_MODES:
-            raise ValueError(f"discovery: expected one of {DISCOVERY_MODES}, got {discovery!r}")
+            raise ValueError(f"discovery: expected one of {', '.join(DISCOVERY_MODES)}, got {discovery!r}")
         network = ipaddress.ip_network(subnet)
         if not network.is_private or network.num_addresses < len(roles) + 2:
             raise ValueError(f"subnet: expected a private IPv4 subnet with room for {len(roles)} hosts, got {subnet}")

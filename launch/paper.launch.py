@@ -34,6 +34,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from gpi_ros.cli import DEMO_RATE_HZ
+from gpi_ros.core.errors import ConfigError
 from gpi_ros.core.scenario import load_scenario, parse_scenario
 from gpi_ros.launcher import plant_manifests, recorder_arguments, write_manifest
 from gpi_ros.stack import build_stack
@@ -66,7 +67,10 @@ def _run(context):
     record = arg["record"].lower() in ("true", "1", "yes")
     if arg["layout"] not in LAYOUTS:
         raise ValueError(f"layout: expected one of {', '.join(LAYOUTS)}, got {arg['layout']!r}")
-    scenario = load_scenario(scenario_file)
+    try:
+        scenario = load_scenario(scenario_file)
+    except ConfigError as exc:
+        raise type(exc)(exc.field, f"{exc.detail} (in scenario:={scenario_file})") from None
     try:
         rate = float(arg["rate_hz"]) if arg["rate_hz"] else DEMO_RATE_HZ if arg["clock_mode"] == "realtime" else None
     except ValueError:

@@ -505,6 +505,11 @@ class PlantSimNode(Node):
             return
         if source == self.sim.selected:
             self.timing.answered(state_seq, received_mono)
+        elif not self.sim.selected:  # a controller answers but none is selected: its commands drive nothing
+            self.get_logger().warning(
+                f"commands from {source!r} arrive but no controller is selected, so none is applied "
+                f"(lockstep: every sample waits lockstep_timeout for one): select it with -p controller:={source} "
+                f"or `gpi-ros switch {source} --ns {self.get_namespace()}`", throttle_duration_sec=10.0)
         if due and self.mode == "lockstep" and self._started and not self._finished:
             self._step()
 

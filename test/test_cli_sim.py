@@ -136,3 +136,48 @@ def test_figures_are_written(tmp_path, capsys):
         assert path.stat().st_size > 1000
         assert png in captured.err                                           # listed in "wrote ..."
     assert "simulating gpi" in captured.err                                 # progress without -q
+
+
+def test_without_out_the_run_goes_to_runs_scenario_name(tmp_path, monkeypatch):
+    # the README's "gpi-ros sim config/paper.yaml ... prints these": --out is not required
+    monkeypatch.chdir(tmp_path)
+    assert main(["sim", str(PAPER), "--controllers", "lqr", "--no-figures", "-q"]) == 0
+    summary = json.loads((tmp_path / "runs" / "paper" / "summary.json").read_text())
+    assert list(summary["controllers"]) == ["lqr"]
+
+
+def test_launch_runs_real_time_at_the_demo_rate_unless_told(tmp_path, monkeypatch):
+    # gpi-ros launch, gpi-ros demo and paper.launch.py share the real-time default (DEMO_RATE_HZ)
+    import gpi_ros.launcher
+    from gpi_ros.cli import DEMO_RATE_HZ
+
+    rates = []
+
+    class _Result:
+        wall_time, bag = 0.0, None
+
+        def missed_warnings(self):
+            return []
+
+        def recording_warnings(self):
+            return []
+
+    def fake_launch(stack, run_dir, **_):
+        rates.append((stack.clock_mode, stack.scenario.rate_hz))
+        return _Result()
+
+    monkeypatch.setattr(gpi_ros.launcher, "launch", fake_launch)
+    out = str(tmp_path / "run")
+    assert main(["launch", str(PAPER), "--controllers", "gpi,lqr", "--out", out]) == 0
+    assert main(["launch", str(PAPER), "--controllers", "gpi,lqr", "--out", out, "--rate", "200"]) == 0
+    assert main(["launch", str(PAPER), "--controllers", "gpi,lqr", "--out", out, "--fast"]) == 0
+    assert rates == [("realtime", DEMO_RATE_HZ), ("realtime", 200.0), ("lockstep", 1000.0)]
+
+
+def test_a_shorter_plant_duration_says_which_events_will_not_happen(tmp_path, capsys):
+    out = tmp_path / "p.yaml"
+    assert main(["params", str(PAPER), "--controllers", "gpi,lqr", "--param", "plant_sim:duration=10", "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "the plants run 10 s (--param), not the scenario's 60 s: its events at 30 s will not happen" in err
+    assert main(["params", str(PAPER), "--controllers", "gpi,lqr", "--param", "plant_sim:duration=0", "-o", str(out)]) == 0
+    assert "will not happen" not in capsys.readouterr().err  # 0: until stopped

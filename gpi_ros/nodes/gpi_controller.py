@@ -130,7 +130,7 @@ class GpiControllerNode(Node):
         self.learner_type = declare(self, "learner.type", "gpi", "gpi (needs B), offpolicy (needs neither A nor B) "
                                     "or adaptive_lqr (RLS identification + CARE)", read_only=True)
         if self.learner_type not in LEARNER_TYPES:
-            raise ConfigError("learner.type", f"expected one of {LEARNER_TYPES}, got {self.learner_type!r}")
+            raise ConfigError("learner.type", f"expected one of {', '.join(LEARNER_TYPES)}, got {self.learner_type!r}")
         W0 = declare(self, "W0", Parameter.Type.DOUBLE_ARRAY,
                      "gpi: initial weights W0 (eq. 35), L values; default: from initial_gain")
         gain0 = declare(self, "initial_gain", [0.0] * (n - 1) + [4.0] if m == 1 else [0.0] * (m * n),
