@@ -16,6 +16,7 @@ from gpi_ros.core.basis import QuadraticBasis
 from gpi_ros.core.errors import ConfigError, NotFiniteError
 from gpi_ros.core.events import RESTART, UPDATE
 from gpi_ros.core.gpi import GpiConfig, GpiLearner
+from gpi_ros.core.offpolicy import OffPolicyConfig, OffPolicyLearner
 from gpi_ros.core.lqr import is_hurwitz, kleinman, lqr, policy_value
 from gpi_ros.core.runner import run_scenario
 from gpi_ros.core.scenario import build_controller, load_scenario, parse_scenario
@@ -402,3 +403,16 @@ def test_linear_quadratic_rows_from_the_state_integral_equal_the_stored_input_gr
                 truth = _gpi_rows(general._stats, E, recent=39, anchored=anchored, dd=_dd_general)
                 for a, b in zip(learner._rows_from(parts, E), truth):
                     np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("kwargs", [{"n": 75_000_000}, {"n": 40, "memory": 10_000_000}])
+def test_a_row_storage_beyond_the_limit_is_refused_before_it_is_allocated(kwargs):
+    # found by the parameter fuzzing of test_ros_faults.py: a huge learner.n crashed the node with a
+    # 35.8 GiB MemoryError; now it is a refusal naming n (the node answers the parameter set with it)
+    with pytest.raises(ConfigError) as err:
+        GpiLearner(QuadraticBasis(4), np.array([[0.0], [0.0], [0.0], [1.0]]), np.eye(4), np.eye(1), np.zeros(10),
+                   GpiConfig(**kwargs))
+    assert err.value.field == "n" and "GiB" in str(err.value)
+    with pytest.raises(ConfigError) as err:
+        OffPolicyLearner(4, 1, np.eye(4), np.eye(1), np.array([[0.0, 0.0, 0.0, 4.0]]), OffPolicyConfig(**kwargs))
+    assert err.value.field == "n"

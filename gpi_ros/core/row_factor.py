@@ -43,6 +43,22 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import lapack
 
+from .errors import ConfigError
+
+#: Most memory (bytes) one of a learner's row stores may take; a larger ``n`` x ``memory`` is
+#: refused before anything is allocated (the 6-mass chain's defaults, L = 78: tens of MB).
+ROW_STORAGE_MAX_BYTES = 1 << 30
+
+
+def check_row_storage(rows: int, values_per_row: int) -> None:
+    """Raise :class:`ConfigError` (field ``n``) when ``rows`` rows of ``values_per_row`` floats exceed
+    :data:`ROW_STORAGE_MAX_BYTES` (a huge ``n`` or ``memory`` from a parameter set must not crash the node)."""
+    needed = 8 * int(rows) * int(values_per_row)
+    if needed > ROW_STORAGE_MAX_BYTES:
+        raise ConfigError("n", f"the learner would keep {rows} rows of {values_per_row} values (n x max(memory, 4) "
+                          f"sub-intervals): {needed / 2**30:.3g} GiB, more than the {ROW_STORAGE_MAX_BYTES / 2**30:g} GiB "
+                          "a learner may take; lower n or memory")
+
 #: LAPACK block size of the dtpqrt calls (the fastest of 1, 8, 32 and c at c = 157 on the dev machine)
 _NB = 8
 
@@ -158,6 +174,7 @@ class RowFactors:
         self.total = 0                           # rows committed so far (the next row's absolute index)
         self._segments: list[_Segment] = []
         self._merged: dict[tuple[int, int], RowFactor] = {}  # rows [start, open segment's first) merged
+        check_row_storage(self.span + 1, self.columns)
         self._raw = np.zeros((self.span + 1, self.columns))  # the newest raw rows (ring, absolute index % size)
 
     def append(self, row: np.ndarray, group: int) -> None:

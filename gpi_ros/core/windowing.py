@@ -21,6 +21,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from .detection import NoiseEstimator
+from .row_factor import check_row_storage
 from .events import STALLED, LearnerEvent
 from .prefilter import Prefilter
 from .probing import ProbingConfig, ProbingSignal
@@ -370,6 +371,7 @@ class RowBuffer:
     def __init__(self, capacity: int, **shapes: tuple[int, ...]) -> None:
         self.capacity = int(capacity)
         self._storage = 2 * self.capacity
+        check_row_storage(self._storage, 1 + sum(math.prod(shape) for shape in shapes.values()))
         self.fields = tuple(shapes)
         for name, shape in shapes.items():
             setattr(self, name, np.zeros((self._storage, *shape)))
