@@ -83,9 +83,8 @@ def _scenario_stack(args: argparse.Namespace, clock_mode: str, extra_subscribers
     for text in stack.override(args.param or []):
         print(f"gpi-ros: note: --param {text}: not among the parameters the stack sets (a node default, "
               "or a name the node does not declare and ignores)", file=sys.stderr)
-    durations = {float(spec.parameters["duration"]) for spec in stack.nodes
-                 if spec.executable == "plant_sim" and float(spec.parameters.get("duration", 0.0)) > 0.0}
-    shorter = min(durations, default=scenario.duration)
+    durations = [float(spec.parameters.get("duration", 0.0)) for spec in stack.nodes if spec.executable == "plant_sim"]
+    shorter = min((d for d in durations if d > 0.0), default=scenario.duration)  # (0: until stopped)
     if shorter < scenario.duration:  # e.g. --param plant_sim:duration=10
         late = [f"{ev.t:g} s" for ev in scenario.events if ev.t >= shorter]
         print(f"gpi-ros: note: the plants run {shorter:g} s (--param), not the scenario's {scenario.duration:g} s"

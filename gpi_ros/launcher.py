@@ -112,8 +112,7 @@ def launch(stack: Stack, run_dir: str | Path, record: bool = True, progress: boo
         if spec.executable == "plant_sim":
             spec.parameters.setdefault("stats_file", str(run_dir / f"stats_{spec.namespace.strip('/') or 'root'}.json"))
             stats_files[spec.namespace] = Path(spec.parameters["stats_file"])
-            # sample 0 waits for the schedule: a plant started before its events arrive could pass their time
-            spec.parameters.setdefault("min_events", len(stack.scenario.events))
+    wait_for_schedule(stack)
     params = stack.write_params(run_dir / "params.yaml")
     bag = run_dir / "bag" if record else None
     duration = stack.scenario.duration
@@ -219,6 +218,15 @@ def plant_manifests(stack: Stack, params: Path, run_dir: Path) -> list[tuple[str
         slug = ns.strip("/").replace("/", "_") or "root"
         out.append((f"composed_{slug}", write_manifest(stack, params, run_dir / f"stack_{slug}.yaml", namespace=ns)))
     return out
+
+
+def wait_for_schedule(stack: Stack) -> None:
+    """Make every plant of ``stack`` publish sample 0 only once the scenario's events are scheduled
+    (``min_events``, unless set already): a plant started before :func:`schedule_events` reaches it
+    could otherwise pass an event's time (``gpi-ros launch`` and ``paper.launch.py``)."""
+    for spec in stack.nodes:
+        if spec.executable == "plant_sim":
+            spec.parameters.setdefault("min_events", len(stack.scenario.events))
 
 
 def schedule_events(executor, node, scenario: Scenario, plants: list[str], progress: bool = True,

@@ -36,7 +36,7 @@ from launch_ros.actions import Node
 from gpi_ros.cli import DEMO_RATE_HZ
 from gpi_ros.core.errors import ConfigError
 from gpi_ros.core.scenario import load_scenario, parse_scenario
-from gpi_ros.launcher import plant_manifests, recorder_arguments, write_manifest
+from gpi_ros.launcher import plant_manifests, recorder_arguments, wait_for_schedule, write_manifest
 from gpi_ros.stack import build_stack
 
 LAYOUTS = ("composed", "per_plant", "separate")
@@ -79,9 +79,7 @@ def _run(context):
         scenario = parse_scenario({**scenario.source, "rate_hz": rate})
     stack = build_stack(scenario, clock_mode=arg["clock_mode"], controllers=arg["controllers"].split(","),
                         extra_subscribers=1 if record else 0)
-    for spec in stack.nodes:  # sample 0 waits for `gpi-ros schedule` (a plant started first could pass an event)
-        if spec.executable == "plant_sim":
-            spec.parameters["min_events"] = len(scenario.events)
+    wait_for_schedule(stack)
     run_dir = Path(arg["out"] or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}").absolute()
     run_dir.mkdir(parents=True, exist_ok=True)
     params = stack.write_params(run_dir / "params.yaml")

@@ -598,9 +598,9 @@ def run_plants(executor, plants: list[PlantSimNode], running: Callable[[], bool]
             if time.monotonic() >= next_note:  # a plant that waits says for what, every WAITING_NOTE_S
                 next_note += WAITING_NOTE_S
                 for p in plants:
-                    if p._waiting_for():
+                    if waiting := p._waiting_for():
                         p.get_logger().info(f"waiting {time.monotonic() - waiting_since:.0f} s before sample 0 "
-                                            f"for: {', '.join(p._waiting_for())} (matched/wanted)")
+                                            f"for: {', '.join(waiting)} (matched/wanted)")
         elif not any(p._unmatched_subscribers() for p in plants):
             break
         else:  # give every state subscriber on the graph its sample 0, unless it never matches

@@ -98,7 +98,10 @@ class ChangeDetector:
     above: int = 0
     last_ratio: float = float("nan")
     last_threshold: float = float("nan")
-    _levels: deque = field(default_factory=deque, repr=False)
+    _levels: deque = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._levels = deque(maxlen=self.history)  # the last `history` ratios below the threshold
 
     def threshold(self) -> float:
         """The threshold the next sub-interval is compared with (see the module docstring)."""
@@ -121,8 +124,6 @@ class ChangeDetector:
         else:
             self.above = 0
             self._levels.append(self.last_ratio)
-            if len(self._levels) > self.history:
-                self._levels.popleft()
         return self.above >= self.consecutive
 
     def reset(self) -> None:

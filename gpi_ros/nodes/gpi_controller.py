@@ -34,7 +34,7 @@ from gpi_ros.core.events import LearnerEvent
 from gpi_ros.core.gpi import GpiConfig
 from gpi_ros.core.offpolicy import OffPolicyConfig
 from gpi_ros.core.probing import ProbingConfig
-from gpi_ros.core.scenario import make_adaptive_lqr, make_gpi_learner, make_offpolicy_learner
+from gpi_ros.core.scenario import LEARNER_TYPES, make_adaptive_lqr, make_gpi_learner, make_offpolicy_learner
 from gpi_ros.nodes import cdr
 from gpi_ros.nodes.backlog import StateBacklog
 from gpi_ros.nodes.publish import GuardedPublisher
@@ -107,7 +107,6 @@ PROBING_PARAMS = {name: (getattr(_PROBE, name), f"probing: {name}") for name in 
 #: ``learner.probing.duration`` below 0 (the default): unset, the learner's rule (core: None)
 PROBING_PARAMS["duration"] = (-1.0, "probing: s after each restart (when: restart), or the cap per learning episode "
                               "(auto; 0 = no cap); < 0: the default rule (auto: max(30 s, 4 T), restart: 30 s)")
-LEARNER_TYPES = ("gpi", "offpolicy", "adaptive_lqr")
 
 
 class GpiControllerNode(Node):
