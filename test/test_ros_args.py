@@ -88,6 +88,8 @@ def test_a_node_warns_about_a_misspelt_parameter_and_keeps_running(tmp_path):
         node = group.start_node("lqr", "lqr_controller", ["-r", "__ns:=/typo", "-p", "nmae:=c1",
                                                           "-p", "name:=c1", "-p", "plant_sim:x:=1"])
         group.wait(lambda: "lqr_controller 'c1'" in node.log(), timeout=60.0, what="the controller's start line")
+        # (the warnings come once the node is built, after its start line: wait for them too)
+        group.wait(lambda: "has no parameter" in node.log(), timeout=30.0, what="the unused-parameter warning")
         log = node.log()
         assert "-p nmae:=...: /typo/lqr_controller has no parameter 'nmae': ignored (did you mean 'name'?)" in log
         assert "'x'" not in log and "has no parameter 'name'" not in log  # (another node's, and a declared one)
