@@ -17,8 +17,11 @@ explains each column). Every run is the real stack started by :func:`gpi_ros.lau
    controllers' ``qos.state_depth`` 1, ``SCHED_FIFO`` 50 (``GPI_ROS_SCHED_FIFO``); each in 2
    interleaved rounds (:func:`better` ranks them). The options that beat the default are then
    run combined, and the best measured configuration runs the 1000 Hz goal for 60 s; the 200 Hz
-   goal runs 60 s with separate processes. ``--goals`` runs only these two (the recommended
-   configuration taken as composed) and the scale table. Options whose
+   goal runs 60 s with separate processes. When the best configuration is not one process per
+   node, the 1000 Hz goal also runs with separate processes (the goal names no layout, and the
+   two differ: a composed process runs the learner's decisions on the plant's GIL).
+   ``--goals`` runs only these (the recommended configuration taken as composed) and the scale
+   table. Options whose
    controllers keep one state sample (depth 1) are timing only: they never join the
    combination nor become the recommendation (:attr:`Setting.learner_sees_every_sample`).
 3. ``scale``: N = 1, 2, 4, 8, 16 pairs at 100 Hz (recommended configuration, all plants started
@@ -154,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true",
                         help="~2 min subset: 200 and 1000 Hz, one round of options, no combined/goal run, N = 1, 4")
     parser.add_argument("--goals", action="store_true",
-                        help="only the goal runs (1 kHz composed and 200 Hz separate, 60 s or --duration) and the "
+                        help="only the goal runs (1 kHz composed and separate, 200 Hz separate, 60 s or --duration) and the "
                              "scale table, with the floors; no rates or options tables")
     parser.add_argument("--sched-fifo", type=int, default=None, metavar="PRIO",
                         help="with --goals: every run's node processes under SCHED_FIFO at PRIO (GPI_ROS_SCHED_FIFO)")
@@ -218,6 +221,9 @@ def main(argv: list[str] | None = None) -> int:
         if not args.quick:
             goal_s = args.duration or GOAL_SECONDS if args.goals else GOAL_SECONDS
             runs.append(_run(replace(recommended, duration=goal_s), "goal", workdir))
+            if recommended.processes != "per_node":  # goal 1 names no layout: the one-process-per-node one too
+                runs.append(_run(replace(recommended, label="separate", processes="per_node", duration=goal_s),
+                                 "goal", workdir))
             # the 200 Hz goal is for separate processes (the default)
             runs.append(_run(replace(base, label="separate", rate_hz=200.0, duration=goal_s), "goal", workdir))
 
@@ -698,8 +704,8 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
                         f"{DEFAULT_DEPTH}, default wake_margin), GPI controller"),
               ("options", "Options at 1000 Hz (one option changed from the default; 'combined' = every option "
                           "that beat the default and keeps every sample for the learner)"),
-              ("goal", f"Goal runs: recommended configuration ({_options_of(best)}) at 1000 Hz, and separate "
-                       f"processes at 200 Hz, {goal_s:g} s each"),
+              ("goal", f"Goal runs: recommended configuration ({_options_of(best)}) at 1000 Hz (and, if it is "
+                       f"not, with separate processes), and separate processes at 200 Hz, {goal_s:g} s each"),
               ("scale", f"Scale: N plant/controller pairs at {SCALE_RATE:g} Hz, recommended configuration "
                         f"under normal scheduling ({_options_of({'setting': dict(best['setting'], fifo=None)})})"),
               ("scale_fifo", "Scale, the largest N held, under SCHED_FIFO (same run, for comparison)")]
@@ -833,8 +839,9 @@ def _goals(runs: list[dict], quick: bool) -> list[str]:
     def pick(table: str, rate: float) -> dict | None:
         return next((r for r in runs if r["table"] == table and r["rate_hz"] == rate and r["ok"]), None)
 
-    checks = [(pick("goal", 1000.0) or pick("rates", 1000.0), 1.0, False),
-              (pick("goal", 200.0) or pick("rates", 200.0), 2.0, True)]
+    kilohertz = [r for r in runs if r["table"] == "goal" and r["rate_hz"] == 1000.0 and r["ok"]]
+    checks = [(row, 1.0, False) for row in kilohertz or [pick("rates", 1000.0)]] + \
+             [(pick("goal", 200.0) or pick("rates", 200.0), 2.0, True)]
     for row, limit_ms, zero in checks:
         if row is None:
             continue
@@ -868,7 +875,8 @@ def _goals(runs: list[dict], quick: bool) -> list[str]:
         late = max((s.get("answer_latency_us") or {}).get("max", math.nan) for s in row["plants"]) / 1e3 \
             if row["plants"] else math.nan
         lines.append(_goal(f"{rate}: no answer later than 2 periods", where, f"latest answer {late:.2f} ms "
-                           f"(2 periods = {2e3 / row['rate_hz']:g} ms)", late <= 2e3 / row["rate_hz"]))
+                           f"(2 periods = {2e3 / row['rate_hz']:g} ms); {_late_at_decisions(row)}",
+                           late <= 2e3 / row["rate_hz"]))
         if not zero:
             lines.append(_goal(f"{rate}: whole stack ≤ 1.5 cores", where, f"{row['cpu_total']:.2f} cores "
                                f"(the plant loop polls the clock for the last wake_margin of each period)",
@@ -876,6 +884,19 @@ def _goals(runs: list[dict], quick: bool) -> list[str]:
     if quick:
         lines.append("| (quick: no 60 s goal run; the 1 kHz goals are read on a short run) | | | |")
     return lines
+
+
+def _late_at_decisions(row: dict) -> str:
+    """How many of a run's late answers (> 1 period) answer a sample at or right after a sub-interval
+    end of the learner, where it decides (its change test, and at a window end its fit): the plants'
+    ``late_answer_seqs`` (the first :data:`plant_sim.plant_node.MISSED_SEQS_KEPT` of each) against the
+    sub-interval length of the controller entry."""
+    entry = yaml.safe_load(SCENARIO.read_text())["controllers"][CONTROLLER]
+    per_subinterval = round(row["rate_hz"] * float(entry["T"]) / int(entry["n"]))
+    seqs = [seq for s in row["plants"] for seq in s.get("late_answer_seqs", []) if seq > 0]  # 0: the first answer
+    near = sum(1 for seq in seqs if seq % per_subinterval <= 2)
+    return (f"{near} of the {len(seqs)} late answers listed (sample 0 aside) are to a sample at, or within two "
+            f"samples after, a sub-interval end of the learner (every {per_subinterval} samples)")
 
 
 def _goal(what: str, where: str, measured: str, met: bool) -> str:
