@@ -14,6 +14,11 @@ Two floors of the composed 1 kHz loop (docs/benchmarks.md, miss class 5), printe
    composed stack's), a thread publishing a ``std_msgs/UInt64`` at each 1 kHz tick (sleep, then
    poll the last 0.3 ms, as the plant loop does) and a callback answering it: the round trip
    with no work at all, and the share over one period.
+3. **LAPACK keeps the GIL**: a thread of the process ticking on ``time.sleep(0)`` (as the plant
+   loop polls before its tick) while the main thread runs LAPACK calls of the learners' sizes
+   (``numpy.linalg.svd`` of 1080 x 90, ``scipy.linalg.lapack.dgeqrf`` of 157 x 79, ``numpy.linalg
+   .lstsq`` of 936 x 78): the thread's longest gap against the call's own duration. A gap as
+   long as the call means the call never let the GIL go (docs/benchmarks.md, miss class 4).
 
 Exit code 0 whatever the numbers.
 """
@@ -108,6 +113,50 @@ def ping_pong(periods: int, rate_hz: float = 1000.0) -> np.ndarray:
     return rtt
 
 
+def lapack_gil(calls: int = 20) -> list[tuple[str, float, float]]:
+    """``(call, its median duration, the ticking thread's longest gap)`` in seconds, per LAPACK call."""
+    from scipy.linalg import lapack
+
+    rng = np.random.default_rng(0)
+    A, B, C = rng.standard_normal((1080, 90)), rng.standard_normal((157, 79)), rng.standard_normal((936, 78))
+    b = rng.standard_normal(936)
+    cases = [("numpy.linalg.svd 1080 x 90 (values)", lambda: np.linalg.svd(A, compute_uv=False)),
+             ("scipy.linalg.lapack.dgeqrf 157 x 79", lambda: lapack.dgeqrf(B)),
+             ("numpy.linalg.lstsq 936 x 78", lambda: np.linalg.lstsq(C, b, rcond=None))]
+    previous = sys.getswitchinterval()
+    sys.setswitchinterval(1e-4)  # the plant processes' (plant_sim.plant_node.SWITCH_INTERVAL)
+    out = []
+    try:
+        for name, call in cases:
+            alone = []
+            for _ in range(calls):
+                start = time.perf_counter()
+                call()
+                alone.append(time.perf_counter() - start)
+            gaps: list[float] = []
+            stop = threading.Event()
+
+            def tick() -> None:
+                last = time.perf_counter()
+                while not stop.is_set():
+                    time.sleep(0)
+                    now = time.perf_counter()
+                    gaps.append(now - last)
+                    last = now
+
+            thread = threading.Thread(target=tick)
+            thread.start()
+            time.sleep(0.01)
+            for _ in range(calls):
+                call()
+            stop.set()
+            thread.join()
+            out.append((name, float(np.median(alone)), max(gaps)))
+    finally:
+        sys.setswitchinterval(previous)
+    return out
+
+
 def pingpong_summary(rtt: np.ndarray, rate_hz: float) -> dict:
     """The figures bench/realtime.py puts next to a composed run."""
     ok = rtt[np.isfinite(rtt)]
@@ -138,6 +187,10 @@ def main() -> int:
           "| round trips > 1 period |\n|---|---|---|---|---|---|")
     print(f"| no work | {s['answered']} of {s['rounds']} | {s['p50']:.0f} | {s['p99']:.0f} | {s['max']:.0f} | "
           f"{s['over_period_pct']:.2f} % |")
+    print("\n| LAPACK call on the main thread (GIL switch interval 0.1 ms) | the call alone, median | longest gap of a "
+          "thread ticking on sleep(0) | gap ÷ call |\n|---|---|---|---|")
+    for name, alone, gap in lapack_gil():
+        print(f"| {name} | {alone * 1e3:.2f} ms | {gap * 1e3:.2f} ms | {gap / alone:.2f} |")
     return 0
 
 

@@ -146,21 +146,24 @@ def test_without_out_the_run_goes_to_runs_scenario_name(tmp_path, monkeypatch):
     assert list(summary["controllers"]) == ["lqr"]
 
 
+class _Result:
+    """What gpi-ros launch reads of a LaunchResult, for a launcher replaced by a fake."""
+
+    wall_time, bag = 0.0, None
+
+    def missed_warnings(self):
+        return []
+
+    def recording_warnings(self):
+        return []
+
+
 def test_launch_runs_real_time_at_the_demo_rate_unless_told(tmp_path, monkeypatch):
     # gpi-ros launch, gpi-ros demo and paper.launch.py share the real-time default (DEMO_RATE_HZ)
     import gpi_ros.launcher
     from gpi_ros.cli import DEMO_RATE_HZ
 
     rates = []
-
-    class _Result:
-        wall_time, bag = 0.0, None
-
-        def missed_warnings(self):
-            return []
-
-        def recording_warnings(self):
-            return []
 
     def fake_launch(stack, run_dir, **_):
         rates.append((stack.clock_mode, stack.scenario.rate_hz))
@@ -172,6 +175,23 @@ def test_launch_runs_real_time_at_the_demo_rate_unless_told(tmp_path, monkeypatc
     assert main(["launch", str(PAPER), "--controllers", "gpi,lqr", "--out", out, "--rate", "200"]) == 0
     assert main(["launch", str(PAPER), "--controllers", "gpi,lqr", "--out", out, "--fast"]) == 0
     assert rates == [("realtime", DEMO_RATE_HZ), ("realtime", 200.0), ("lockstep", 1000.0)]
+
+
+def test_launch_notes_a_fast_real_time_run_in_one_process(tmp_path, monkeypatch, capsys):
+    # at 1 kHz a composed learner decides on the plant's interpreter (docs/benchmarks.md, class 4):
+    # the user is told before the run; not at the demo's rate, not in lockstep, not with --separate
+    import gpi_ros.launcher
+
+    monkeypatch.setattr(gpi_ros.launcher, "launch", lambda *a, **k: _Result())
+    out = str(tmp_path / "run")
+    noted = {}
+    for extra in ([], ["--rate", "1000"], ["--rate", "1000", "--separate"], ["--rate", "1000", "--per-plant"],
+                  ["--fast"]):
+        capsys.readouterr()
+        assert main(["launch", str(PAPER), "--controllers", "gpi", "--out", out, *extra]) == 0
+        noted[" ".join(extra)] = "--separate (one process per node)" in capsys.readouterr().err
+    assert noted == {"": False, "--rate 1000": True, "--rate 1000 --separate": False,
+                     "--rate 1000 --per-plant": True, "--fast": False}
 
 
 def test_a_shorter_plant_duration_says_which_events_will_not_happen(tmp_path, capsys):

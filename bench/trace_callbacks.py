@@ -1,0 +1,113 @@
+"""Where a realtime run's late answers come from: every controller callback and state publish, stamped.
+
+Usage::
+
+    ROS_DOMAIN_ID=<id> .venv/bin/python bench/trace_callbacks.py [--layout composed|separate]
+        [--rate 1000] [--seconds 30] [--sched-fifo 50] [--keep DIR]
+
+Runs the stack of ``bench/realtime.py`` (one plant, the ``gpi`` entry of ``config/paper.yaml``)
+with ``bench/trace`` on ``PYTHONPATH``: its ``sitecustomize`` wraps, in every stack process, the
+controller's state callback (entry, first command published, exit) and the plant's publish
+(``CLOCK_MONOTONIC``, comparable across processes). Then, for every late answer the plant lists
+(``late_answer_seqs``: the selected controller's first command arrived more than a period after
+the state), it prints when the state reached the controller's callback, when the callback
+published the answer and how long it ran, and sorts the late answers into: *state late* (the
+callback began more than half a period after the publish), *answered late* (it published more
+than half a period after), and *command late* (answered in time: the command took the rest of
+the period on its way, or the plant took it late), with how many fall at a learner's sub-interval
+end (docs/benchmarks.md, miss classes 4 and 8). Exit code 0 whatever the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+BENCH = Path(__file__).resolve().parent
+sys.path.insert(0, str(BENCH))
+
+import realtime  # noqa: E402  (bench/realtime.py: the same stack and launcher)
+from gpi_ros.launcher import launch  # noqa: E402
+from gpi_ros.nodes.sched import SCHED_FIFO_ENV  # noqa: E402
+
+LAYOUTS = {"composed": "one", "separate": "per_node"}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--layout", choices=LAYOUTS, default="separate")
+    parser.add_argument("--rate", type=float, default=1000.0, help="Hz (default 1000)")
+    parser.add_argument("--seconds", type=float, default=30.0, help="run length (default 30)")
+    parser.add_argument("--sched-fifo", type=int, default=50, metavar="PRIO", help="0: normal scheduling")
+    parser.add_argument("--keep", type=Path, default=None, metavar="DIR", help="keep the run (stats, traces) in DIR")
+    args = parser.parse_args(argv)
+    if args.rate <= 0 or args.seconds <= 0:
+        parser.error("expected --rate > 0 and --seconds > 0")
+    run_dir = Path(tempfile.mkdtemp(prefix="gpi_trace_")) if args.keep is None else args.keep
+    run_dir.mkdir(parents=True, exist_ok=True)
+    trace_dir = run_dir / "trace"
+    trace_dir.mkdir(exist_ok=True)
+    setting = realtime.Setting("trace", rate_hz=args.rate, duration=args.seconds, processes=LAYOUTS[args.layout])
+    stack, stats_files = realtime.make_stack(setting, run_dir)
+    saved = {k: os.environ.get(k) for k in ("PYTHONPATH", "GPI_ROS_TRACE_DIR", SCHED_FIFO_ENV)}
+    os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(BENCH / "trace"), saved["PYTHONPATH"]]))
+    os.environ["GPI_ROS_TRACE_DIR"] = str(trace_dir)
+    if args.sched_fifo:
+        os.environ[SCHED_FIFO_ENV] = str(args.sched_fifo)
+    try:
+        launch(stack, run_dir / "stack", record=False, progress=False, processes=setting.processes,
+               timeout=30.0 + 3.0 * args.seconds)
+    finally:
+        for key, value in saved.items():
+            os.environ.pop(key, None) if value is None else os.environ.__setitem__(key, value)
+    stats = json.loads(stats_files[0].read_text())
+    print(report(stats, trace_dir, args))
+    return 0
+
+
+def report(stats: dict, trace_dir: Path, args) -> str:
+    """The table of the late answers and their classes."""
+    published = {int(s): t for f in trace_dir.glob("publishes_*.npy") for s, t in np.load(f)}
+    callbacks: dict[int, tuple[float, float, float]] = {}
+    for f in trace_dir.glob("callbacks_*.npy"):
+        for seq, entered, first, left in np.load(f):
+            callbacks.setdefault(int(seq), (entered, first, left))
+    entry = yaml.safe_load(realtime.SCENARIO.read_text())["controllers"][realtime.CONTROLLER]
+    per_subinterval = round(args.rate * float(entry["T"]) / int(entry["n"]))
+    period = 1.0 / args.rate
+    late = [s for s in stats.get("late_answer_seqs", []) if s > 0]
+    classes: collections.Counter = collections.Counter()
+    lines = [f"### {args.layout}, {args.rate:g} Hz, {args.seconds:g} s, SCHED_FIFO {args.sched_fifo or 'off'}", "",
+             f"missed {stats['missed_periods']} periods, {len(late)} late answers (sample 0 aside), latest answer "
+             f"{stats['answer_latency_us']['max'] / 1e3:.2f} ms; callbacks traced: {len(callbacks)}", "",
+             "| seq | sub-interval end | publish → callback µs | callback → answer µs | callback µs | class |",
+             "|---|---|---|---|---|---|"]
+    for seq in late:
+        at_end = seq % per_subinterval <= 2
+        if seq not in callbacks or seq not in published:  # learned from in a backlog, not answered itself
+            kind = "not answered (backlog)"
+            lines.append(f"| {seq} | {'yes' if at_end else ''} | | | | {kind} |")
+        else:
+            entered, first, left = callbacks[seq]
+            start, answer = entered - published[seq], (first - entered) if first else float("nan")
+            kind = ("state late" if start > period / 2 else "answered late" if start + answer > period / 2
+                    else "command late")
+            lines.append(f"| {seq} | {'yes' if at_end else ''} | {start * 1e6:.0f} | {answer * 1e6:.0f} | "
+                         f"{(left - entered) * 1e6:.0f} | {kind} |")
+        classes[(kind, at_end)] += 1
+    lines += ["", "| class | at a sub-interval end | elsewhere |", "|---|---|---|"]
+    for kind in ("state late", "answered late", "command late", "not answered (backlog)"):
+        lines.append(f"| {kind} | {classes[(kind, True)]} | {classes[(kind, False)]} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
