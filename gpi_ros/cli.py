@@ -126,16 +126,18 @@ def _processes(args: argparse.Namespace) -> str:
 COMPOSED_NOTE_HZ = 500.0
 
 
-def layout_note(clock_mode: str, rate_hz: float, processes: str) -> str | None:
-    """The note printed before a real-time run at ``COMPOSED_NOTE_HZ`` or more with a plant and its
-    learner in one process (``one`` or ``per_plant``): the learner's decisions then run on the
-    plant's interpreter, whose GIL the plant loop needs at its tick; None otherwise."""
-    if clock_mode != "realtime" or rate_hz < COMPOSED_NOTE_HZ or processes == "per_node":
+def layout_note(stack, processes: str) -> str | None:
+    """The note printed before a real-time run at ``COMPOSED_NOTE_HZ`` or more with a plant and a
+    learner (``gpi_controller``) in one process (``one`` or ``per_plant``): the learner's decisions
+    then run on the plant's interpreter, whose GIL the plant loop needs at its tick; None otherwise."""
+    rate_hz = stack.scenario.rate_hz
+    learns = any(spec.executable == "gpi_controller" for spec in stack.nodes)
+    if stack.clock_mode != "realtime" or rate_hz < COMPOSED_NOTE_HZ or processes == "per_node" or not learns:
         return None
-    return (f"note: real time at {rate_hz:g} Hz with each plant and its controllers in one process: a learner's "
-            "window-end decision runs on the plant's Python interpreter and can delay its next tick; at 1 kHz "
-            "--separate (one process per node) held the periods better on a 2-core machine (docs/benchmarks.md, "
-            "miss class 4)")
+    return (f"note: real time at {rate_hz:g} Hz with each plant and its learner in one process: the learner's "
+            "decisions (at its sub-interval ends) run on the plant's Python interpreter and can delay the plant's "
+            "next tick; at 1 kHz --separate (one process per node) held the periods better on a 2-core machine "
+            "(docs/benchmarks.md, miss class 4)")
 
 
 def _add_process_options(parser: argparse.ArgumentParser, default: str) -> None:
@@ -157,7 +159,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
     run_dir = Path(args.out) if args.out else default_run_dir(stack.scenario.name)
     print(f"launching {len(stack.nodes)} nodes ({stack.layout}, {stack.clock_mode} at {stack.scenario.rate_hz:g} Hz) "
           f"into {run_dir}", file=sys.stderr)
-    note = layout_note(stack.clock_mode, stack.scenario.rate_hz, _processes(args))
+    note = layout_note(stack, _processes(args))
     if note:
         print(note, file=sys.stderr)
     result = launch(stack, run_dir, record=not args.no_record, processes=_processes(args), executor_kind=args.executor)
@@ -188,7 +190,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(f"demo: {stack.scenario.name} through ROS 2 ({', '.join(stack.controllers)} side by side, "
           f"{stack.clock_mode}, {PROCESS_LAYOUTS[_processes(args)]}), "
           f"output in {out}", file=sys.stderr)
-    note = layout_note(stack.clock_mode, stack.scenario.rate_hz, _processes(args))
+    note = layout_note(stack, _processes(args))
     if note:
         print(note, file=sys.stderr)
     result = launch(stack, out, processes=_processes(args))

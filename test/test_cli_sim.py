@@ -185,13 +185,14 @@ def test_launch_notes_a_fast_real_time_run_in_one_process(tmp_path, monkeypatch,
     monkeypatch.setattr(gpi_ros.launcher, "launch", lambda *a, **k: _Result())
     out = str(tmp_path / "run")
     noted = {}
-    for extra in ([], ["--rate", "1000"], ["--rate", "1000", "--separate"], ["--rate", "1000", "--per-plant"],
-                  ["--fast"]):
+    for controller, extra in (("gpi", []), ("gpi", ["--rate", "1000"]), ("gpi", ["--rate", "1000", "--separate"]),
+                              ("gpi", ["--rate", "1000", "--per-plant"]), ("gpi", ["--fast"]),
+                              ("lqr", ["--rate", "1000"])):
         capsys.readouterr()
-        assert main(["launch", str(PAPER), "--controllers", "gpi", "--out", out, *extra]) == 0
-        noted[" ".join(extra)] = "--separate (one process per node)" in capsys.readouterr().err
-    assert noted == {"": False, "--rate 1000": True, "--rate 1000 --separate": False,
-                     "--rate 1000 --per-plant": True, "--fast": False}
+        assert main(["launch", str(PAPER), "--controllers", controller, "--out", out, *extra]) == 0
+        noted[" ".join([controller, *extra])] = "--separate (one process per node)" in capsys.readouterr().err
+    assert noted == {"gpi": False, "gpi --rate 1000": True, "gpi --rate 1000 --separate": False,
+                     "gpi --rate 1000 --per-plant": True, "gpi --fast": False, "lqr --rate 1000": False}
 
 
 def test_a_shorter_plant_duration_says_which_events_will_not_happen(tmp_path, capsys):
