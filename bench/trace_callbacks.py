@@ -3,10 +3,10 @@
 Usage::
 
     ROS_DOMAIN_ID=<id> .venv/bin/python bench/trace_callbacks.py [--layout composed|separate]
-        [--rate 1000] [--seconds 30] [--sched-fifo 50] [--keep DIR]
+        [--rate 1000] [--seconds 30] [--sched-fifo 50] [--cpus plant_sim=0,gpi_controller=1] [--keep DIR]
 
 Runs the stack of ``bench/realtime.py`` (one plant, the ``gpi`` entry of ``config/paper.yaml``)
-with ``bench/trace`` on ``PYTHONPATH``: its ``sitecustomize`` wraps, in every stack process, the
+with ``bench/site`` on ``PYTHONPATH``: its ``sitecustomize`` wraps, in every stack process, the
 controller's state callback (entry, first command published, exit) and the plant's publish
 (``CLOCK_MONOTONIC``, comparable across processes). Then, for every late answer the plant lists
 (``late_answer_seqs``: the selected controller's first command arrived more than a period after
@@ -15,7 +15,9 @@ published the answer and how long it ran, and sorts the late answers into: *stat
 callback began more than half a period after the publish), *answered late* (it published more
 than half a period after), and *command late* (answered in time: the command took the rest of
 the period on its way, or the plant took it late), with how many fall at a learner's sub-interval
-end (docs/benchmarks.md, miss classes 4 and 8). Exit code 0 whatever the numbers.
+end (docs/benchmarks.md, miss classes 4 and 8). ``--cpus`` (separate layout) puts each named node
+process on one CPU before it starts anything (``os.sched_setaffinity``; docs/benchmarks.md, class
+5: run it with and without to compare). Exit code 0 whatever the numbers.
 """
 
 from __future__ import annotations
@@ -47,19 +49,32 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rate", type=float, default=1000.0, help="Hz (default 1000)")
     parser.add_argument("--seconds", type=float, default=30.0, help="run length (default 30)")
     parser.add_argument("--sched-fifo", type=int, default=50, metavar="PRIO", help="0: normal scheduling")
+    parser.add_argument("--cpus", default="", metavar="NODE=CPU,...",
+                        help="separate layout: pin node processes to CPUs, e.g. plant_sim=0,gpi_controller=1")
     parser.add_argument("--keep", type=Path, default=None, metavar="DIR", help="keep the run (stats, traces) in DIR")
     args = parser.parse_args(argv)
     if args.rate <= 0 or args.seconds <= 0:
         parser.error("expected --rate > 0 and --seconds > 0")
+    if args.cpus:
+        usable = os.sched_getaffinity(0)
+        for item in args.cpus.split(","):
+            name, _, cpu = item.partition("=")
+            if name.strip() not in ("plant_sim", "gpi_controller") or not cpu.strip().isdigit() or int(cpu) not in usable:
+                parser.error(f"--cpus: expected NODE=CPU items with NODE plant_sim or gpi_controller and CPU one of "
+                             f"{sorted(usable)}, got {item!r}")
+        if args.layout != "separate":
+            parser.error("--cpus places node processes: it needs --layout separate")
     run_dir = Path(tempfile.mkdtemp(prefix="gpi_trace_")) if args.keep is None else args.keep
     run_dir.mkdir(parents=True, exist_ok=True)
     trace_dir = run_dir / "trace"
     trace_dir.mkdir(exist_ok=True)
     setting = realtime.Setting("trace", rate_hz=args.rate, duration=args.seconds, processes=LAYOUTS[args.layout])
     stack, stats_files = realtime.make_stack(setting, run_dir)
-    saved = {k: os.environ.get(k) for k in ("PYTHONPATH", "GPI_ROS_TRACE_DIR", SCHED_FIFO_ENV)}
-    os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(BENCH / "trace"), saved["PYTHONPATH"]]))
+    saved = {k: os.environ.get(k) for k in ("PYTHONPATH", "GPI_ROS_TRACE_DIR", "GPI_ROS_BENCH_CPUS", SCHED_FIFO_ENV)}
+    os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(BENCH / "site"), saved["PYTHONPATH"]]))
     os.environ["GPI_ROS_TRACE_DIR"] = str(trace_dir)
+    if args.cpus:
+        os.environ["GPI_ROS_BENCH_CPUS"] = args.cpus
     if args.sched_fifo:
         os.environ[SCHED_FIFO_ENV] = str(args.sched_fifo)
     try:
@@ -85,7 +100,8 @@ def report(stats: dict, trace_dir: Path, args) -> str:
     period = 1.0 / args.rate
     late = [s for s in stats.get("late_answer_seqs", []) if s > 0]
     classes: collections.Counter = collections.Counter()
-    lines = [f"### {args.layout}, {args.rate:g} Hz, {args.seconds:g} s, SCHED_FIFO {args.sched_fifo or 'off'}", "",
+    pinned = f", pinned {args.cpus}" if args.cpus else ""
+    lines = [f"### {args.layout}, {args.rate:g} Hz, {args.seconds:g} s, SCHED_FIFO {args.sched_fifo or 'off'}{pinned}", "",
              f"missed {stats['missed_periods']} periods, {len(late)} late answers (sample 0 aside), latest answer "
              f"{stats['answer_latency_us']['max'] / 1e3:.2f} ms; callbacks traced: {len(callbacks)}", "",
              "| seq | sub-interval end | publish → callback µs | callback → answer µs | callback µs | class |",

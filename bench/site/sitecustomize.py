@@ -1,16 +1,31 @@
-"""Stamps every controller callback and plant publish of a stack process (bench/trace_callbacks.py).
+"""Hooks of the bench's experiments in every stack process (bench/trace_callbacks.py).
 
-Loaded by every Python process started with ``bench/trace`` on ``PYTHONPATH`` while
-``GPI_ROS_TRACE_DIR`` is set; otherwise it does nothing. Wraps, on ``CLOCK_MONOTONIC``:
-``GpiControllerNode._on_state`` (entry, first command published, exit, newest seq) and the plant's
-``TimingRecorder.record`` (each state's publish), and saves them as ``.npy`` at exit (also on ``os._exit``).
+Loaded by every Python process started with ``bench/site`` on ``PYTHONPATH``; each hook acts only
+when its variable is set, else the file does nothing:
+
+- ``GPI_ROS_BENCH_CPUS`` (``plant_sim=0,gpi_controller=1``): a node process whose command line
+  runs that executable (``gpi_ros.entry_points NAME``) restricts itself to that CPU
+  (``os.sched_setaffinity``) before anything else; its threads inherit it.
+- ``GPI_ROS_TRACE_DIR``: wraps, on ``CLOCK_MONOTONIC``, ``GpiControllerNode._on_state`` (entry,
+  first command published, exit, newest seq) and the plant's ``TimingRecorder.record`` (each
+  state's publish), and saves them as ``.npy`` in that directory at exit (also on ``os._exit``).
 """
 
 import atexit
 import os
 import time
 
+_CPUS = os.environ.get("GPI_ROS_BENCH_CPUS")
 _DIR = os.environ.get("GPI_ROS_TRACE_DIR")
+
+if _CPUS:
+    with open(f"/proc/{os.getpid()}/cmdline") as _source:
+        _command = _source.read().replace("\0", " ")
+    for _item in _CPUS.split(","):
+        _name, _cpu = _item.split("=")
+        if f"gpi_ros.entry_points {_name.strip()} " in f"{_command} ":
+            os.sched_setaffinity(0, {int(_cpu)})
+            break
 
 if _DIR:
     import numpy as np
