@@ -8,7 +8,9 @@ Runs learner entries that give only ``type`` and ``initial_gain`` on
    spring loses 90 % at 30 s), and every ``*.yaml`` of ``--suite`` (default ``config/suite``,
    if present) whose plant and events this branch can build;
 2. the paper experiment (``config/recommended.yaml``): the defaults against the previous
-   recommendation (``gpi_windows``), J[30,60] against 1.2 V*_d(x0).
+   recommendation (``gpi_windows``) and the entry tuned for it (``gpi_fast_relearn``: cond_max
+   1e10), J[30,60] against 1.2 V*_d(x0), over the probing seeds too, and that entry's cond_max on
+   suite plants (why it is not the default).
 
 For each plant and learner: gain error against each phase's K* (CARE of the true model) at the
 phase end, stability, detection delay, J / V*(x at the phase start), restarts per phase,
@@ -125,7 +127,7 @@ def paper_table() -> list[str]:
     scenario = load_scenario(ROOT / "config" / "recommended.yaml")
     lines = ["| controller (config/recommended.yaml) | J[0,30] | J[30,60] | J[30,60] / V*_d | detection | "
              "gain err 30 s / 60 s |", "|---|---|---|---|---|---|"]
-    for name in ("gpi", "offpolicy", "gpi_windows"):
+    for name in ("gpi", "gpi_fast_relearn", "offpolicy", "gpi_windows"):
         traj = simulate(scenario, build_controller(scenario.controller(name), scenario), name)
         s = summarize(scenario, {name: traj})["controllers"][name]
         V = s["optimal_cost_from_phase_start"][1]
@@ -139,7 +141,8 @@ SEEDS = range(8)
 
 
 def seed_table() -> list[str]:
-    """J[30,60] / V*_d of the defaults over the probing seeds, with and without the detector's rise rule.
+    """J[30,60] / V*_d of the defaults over the probing seeds, with and without the detector's rise rule,
+    and of ``gpi_fast_relearn`` (the defaults with cond_max 1e10, tuned for this experiment).
 
     The probing signal's seed changes only the excitation's realization; the spread over seeds is
     what one figure at the default seed (0) can be off by.
@@ -147,20 +150,46 @@ def seed_table() -> list[str]:
     scenario = load_scenario(ROOT / "config" / "recommended.yaml")
     lines = ["| learner | detect_rise | " + " | ".join(f"seed {k}" for k in SEEDS) + " | mean |",
              "|---|---|" + "---|" * (len(SEEDS) + 1)]
-    for name in ("gpi", "offpolicy"):
-        for rise in (0.0, 100.0):
-            ratios = []
-            for seed in SEEDS:
-                data = copy.deepcopy(scenario.source)
-                entry = data["controllers"][name]
-                data["controllers"] = {name: {**entry, "detect_rise": rise,
-                                              "probing": {**entry.get("probing", {}), "seed": seed}}}
-                one = parse_scenario(data)
-                traj = simulate(one, build_controller(one.controller(name), one), name)
-                s = summarize(one, {name: traj})["controllers"][name]
-                ratios.append(s["J_phases"][1]["J"] / s["optimal_cost_from_phase_start"][1])
-            lines.append(f"| {name} | {rise:g} | " + " | ".join(f"{r:.3f}" for r in ratios)
-                         + f" | {np.mean(ratios):.3f} |")
+    for name, rise in (("gpi", 0.0), ("gpi", 100.0), ("gpi_fast_relearn", 100.0), ("offpolicy", 0.0),
+                       ("offpolicy", 100.0)):
+        ratios = []
+        for seed in SEEDS:
+            data = copy.deepcopy(scenario.source)
+            entry = data["controllers"][name]
+            data["controllers"] = {name: {**entry, "detect_rise": rise,
+                                          "probing": {**entry.get("probing", {}), "seed": seed}}}
+            one = parse_scenario(data)
+            traj = simulate(one, build_controller(one.controller(name), one), name)
+            s = summarize(one, {name: traj})["controllers"][name]
+            ratios.append(s["J_phases"][1]["J"] / s["optimal_cost_from_phase_start"][1])
+        lines.append(f"| {name} | {rise:g} | " + " | ".join(f"{r:.3f}" for r in ratios)
+                     + f" | {np.mean(ratios):.3f} |")
+    return lines
+
+
+#: suite plants of the cond_max comparison (the 6-mass chain and the Duffing chain left out: minutes each)
+COND_PLANTS = ("chain3_stiffness_loss", "chain4_drift", "chain5_spring_break", "two_input", "well_damped", "unstable")
+
+
+def cond_table(suite: Path) -> list[str]:
+    """Why cond_max 1e10 (``gpi_fast_relearn``) is not the default: the `gpi` defaults against the same
+    entry with cond_max 1e10 on suite plants, gain error per phase end and J / V* per phase."""
+    lines = ["| plant | cond_max | gain err per phase (end) | J / V* per phase | stable |", "|---|---|---|---|---|"]
+    for plant in COND_PLANTS:
+        path = suite / f"{plant}.yaml"
+        if not path.exists():
+            continue
+        scenario = load_scenario(path)
+        for cond_max in (1e8, 1e10):
+            data = copy.deepcopy(scenario.source)
+            data["controllers"] = {"gpi": {**data["controllers"]["gpi"], "cond_max": cond_max}}
+            one = parse_scenario(data)
+            traj = simulate(one, build_controller(one.controller("gpi"), one), "gpi")
+            s = summarize(one, {"gpi": traj})["controllers"]["gpi"]
+            ratios = [p["J"] / v for p, v in zip(s["J_phases"], s["optimal_cost_from_phase_start"])]
+            lines.append(f"| {plant} | {cond_max:.0e} | " + " / ".join(f"{100 * g:.3g} %" for g in s["gain_error"])
+                         + " | " + " / ".join(f"{r:.3f}" for r in ratios) + " | "
+                         + " / ".join("yes" if ok else "NO" for ok in s["stable"]) + " |")
     return lines
 
 
@@ -173,6 +202,8 @@ def main() -> int:
     print("\n".join(paper_table()))
     print("\n### J[30,60] / V*_d over the probing seeds (goal 7: <= 1.2)\n")
     print("\n".join(seed_table()), flush=True)
+    print("\n### cond_max 1e10 (gpi_fast_relearn's) on suite plants: why it is not the default\n")
+    print("\n".join(cond_table(args.suite)), flush=True)
     plants = regression_plants()
     if args.suite.is_dir():
         plants.update(suite_plants(args.suite))

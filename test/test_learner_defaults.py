@@ -11,6 +11,8 @@ Truth: K* of each phase from python-control's CARE on the true model, never from
 
 from __future__ import annotations
 
+import copy
+
 import control
 import numpy as np
 import pytest
@@ -18,8 +20,8 @@ import pytest
 from gpi_ros.core.gpi import SUBINTERVAL, GpiConfig
 from gpi_ros.core.metrics import summarize
 from gpi_ros.core.offpolicy import OffPolicyConfig
-from gpi_ros.core.runner import run_scenario
-from gpi_ros.core.scenario import load_scenario, parse_scenario
+from gpi_ros.core.runner import run_scenario, simulate
+from gpi_ros.core.scenario import build_controller, load_scenario, parse_scenario
 
 DAMPED_A = [[0, 1, 0, 0], [-4, -3, 1, 0], [0, 0, 0, 1], [1, 0, -5, -3.5]]  # eig -1.6 +- 1.7j, -1.6 +- 0.9j
 STABLE_A = [[-0.2, 1, 0], [-1, -0.2, 1], [0, -1, -0.5]]                   # eig -0.27 +- 1.40j, -0.35
@@ -129,6 +131,29 @@ def test_paper_experiment_relearns_near_the_optimal_cost():
         assert V_d <= s["J_phases"][1]["J"] <= 1.25 * V_d, name
         assert s["detection_delay_s"][0] <= 0.2
         assert max(s["gain_error"]) <= 1e-3
+
+
+def test_the_entry_tuned_for_the_paper_experiment_meets_goal_7_at_every_probing_seed():
+    # goal 7, "the best model-free configuration": the defaults with cond_max 1e10 (config/recommended.yaml
+    # gpi_fast_relearn, only B known). Its first update after the damage comes ~0.6 s after it instead of
+    # ~1.2 s; J[30,60] <= 1.2 V*_d at each of the probing seeds 0-7 (1.144-1.166 when written), V*_d from
+    # python-control's CARE of the damaged plant, and the CARE gains at both phase ends
+    scenario = load_scenario("config/recommended.yaml")
+    A_d, B = scenario.phase_plants()[1][1].linearization()
+    P_d = control.care(A_d, B, scenario.Q, scenario.R)[0]
+    V_d = float(scenario.x0 @ P_d @ scenario.x0)
+    entry = scenario.source["controllers"]["gpi_fast_relearn"]
+    assert entry["cond_max"] == 1e10 and set(entry) == {"type", "cond_max", "W0"}
+    for seed in range(8):
+        data = copy.deepcopy(scenario.source)
+        data["controllers"] = {"g": {**entry, "probing": {"seed": seed}}}
+        one = parse_scenario(data)
+        traj = simulate(one, build_controller(one.controller("g"), one), "g")
+        s = summarize(one, {"g": traj})["controllers"]["g"]
+        assert V_d <= s["J_phases"][1]["J"] <= 1.2 * V_d, seed
+        assert max(s["gain_error"]) <= 1e-3 and all(s["stable"]) and s["detection_delay_s"][0] <= 0.15, seed
+        first_damaged = next(e for e in traj.events if e.kind == "update" and e.t > 30.0)
+        assert first_damaged.t - 30.0 <= 0.9, seed
 
 
 def test_probing_cap_covers_the_rows_of_a_first_fit():
