@@ -33,6 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from gpi_ros.core.errors import ConfigError  # noqa: E402
+from gpi_ros.core.gpi import GpiConfig  # noqa: E402
 from gpi_ros.core.metrics import summarize  # noqa: E402
 from gpi_ros.core.runner import simulate  # noqa: E402
 from gpi_ros.core.scenario import build_controller, load_scenario, parse_scenario  # noqa: E402
@@ -148,11 +149,12 @@ def seed_table() -> list[str]:
     what one figure at the default seed (0) can be off by.
     """
     scenario = load_scenario(ROOT / "config" / "recommended.yaml")
-    lines = ["| learner | detect_rise | " + " | ".join(f"seed {k}" for k in SEEDS) + " | mean |",
-             "|---|---|" + "---|" * (len(SEEDS) + 1)]
+    lines = ["| learner | detect_rise | " + " | ".join(f"seed {k}" for k in SEEDS) + " | mean | first update "
+             "after the damage (mean) | largest gain error at a phase end |",
+             "|---|---|" + "---|" * (len(SEEDS) + 3)]
     for name, rise in (("gpi", 0.0), ("gpi", 100.0), ("gpi_fast_relearn", 100.0), ("offpolicy", 0.0),
                        ("offpolicy", 100.0)):
-        ratios = []
+        ratios, firsts, errors = [], [], []
         for seed in SEEDS:
             data = copy.deepcopy(scenario.source)
             entry = data["controllers"][name]
@@ -162,8 +164,11 @@ def seed_table() -> list[str]:
             traj = simulate(one, build_controller(one.controller(name), one), name)
             s = summarize(one, {name: traj})["controllers"][name]
             ratios.append(s["J_phases"][1]["J"] / s["optimal_cost_from_phase_start"][1])
+            damage = one.events[0].t
+            firsts.append(next(e.t for e in traj.events if e.kind == "update" and e.t > damage) - damage)
+            errors.append(max(s["gain_error"]))
         lines.append(f"| {name} | {rise:g} | " + " | ".join(f"{r:.3f}" for r in ratios)
-                     + f" | {np.mean(ratios):.3f} |")
+                     + f" | {np.mean(ratios):.3f} | {np.mean(firsts):.2f} s | {100 * max(errors):.3g} % |")
     return lines
 
 
@@ -171,16 +176,20 @@ def seed_table() -> list[str]:
 COND_PLANTS = ("chain3_stiffness_loss", "chain4_drift", "chain5_spring_break", "two_input", "well_damped", "unstable")
 
 
-def cond_table(suite: Path) -> list[str]:
-    """Why cond_max 1e10 (``gpi_fast_relearn``) is not the default: the `gpi` defaults against the same
-    entry with cond_max 1e10 on suite plants, gain error per phase end and J / V* per phase."""
+def cond_table(suite: Path, only: list[str] | None = None) -> list[str]:
+    """Why cond_max 1e10 (``gpi_fast_relearn``) is not the default: the `gpi` defaults (``GpiConfig``'s
+    cond_max) against the same entry with cond_max 1e10 on suite plants, gain error per phase end and
+    J / V* per phase."""
     lines = ["| plant | cond_max | gain err per phase (end) | J / V* per phase | stable |", "|---|---|---|---|---|"]
     for plant in COND_PLANTS:
+        if only and plant not in only:
+            continue
         path = suite / f"{plant}.yaml"
         if not path.exists():
+            lines.append(f"| {plant} | (no {path}) | | | |")
             continue
         scenario = load_scenario(path)
-        for cond_max in (1e8, 1e10):
+        for cond_max in (GpiConfig().cond_max, 1e10):
             data = copy.deepcopy(scenario.source)
             data["controllers"] = {"gpi": {**data["controllers"]["gpi"], "cond_max": cond_max}}
             one = parse_scenario(data)
@@ -203,7 +212,7 @@ def main() -> int:
     print("\n### J[30,60] / V*_d over the probing seeds (goal 7: <= 1.2)\n")
     print("\n".join(seed_table()), flush=True)
     print("\n### cond_max 1e10 (gpi_fast_relearn's) on suite plants: why it is not the default\n")
-    print("\n".join(cond_table(args.suite)), flush=True)
+    print("\n".join(cond_table(args.suite, args.only)), flush=True)
     plants = regression_plants()
     if args.suite.is_dir():
         plants.update(suite_plants(args.suite))

@@ -704,8 +704,9 @@ def report(machine: dict, stalls: list[dict], runs: list[dict], best: dict, quic
                         f"{DEFAULT_DEPTH}, default wake_margin), GPI controller"),
               ("options", "Options at 1000 Hz (one option changed from the default; 'combined' = every option "
                           "that beat the default and keeps every sample for the learner)"),
-              ("goal", f"Goal runs: recommended configuration ({_options_of(best)}) at 1000 Hz (and, if it is "
-                       f"not, with separate processes), and separate processes at 200 Hz, {goal_s:g} s each"),
+              ("goal", f"Goal runs: recommended configuration ({_options_of(best)}) at 1000 Hz (and with "
+                       f"separate processes when that is not one process per node), and separate processes at "
+                       f"200 Hz, {goal_s:g} s each"),
               ("scale", f"Scale: N plant/controller pairs at {SCALE_RATE:g} Hz, recommended configuration "
                         f"under normal scheduling ({_options_of({'setting': dict(best['setting'], fifo=None)})})"),
               ("scale_fifo", "Scale, the largest N held, under SCHED_FIFO (same run, for comparison)")]
@@ -839,6 +840,9 @@ def _goals(runs: list[dict], quick: bool) -> list[str]:
     def pick(table: str, rate: float) -> dict | None:
         return next((r for r in runs if r["table"] == table and r["rate_hz"] == rate and r["ok"]), None)
 
+    for failed in (r for r in runs if r["table"] == "goal" and not r["ok"]):
+        lines.append(_goal(f"{failed['rate_hz']:g} Hz goals", f"{failed['label']}, {failed['setting']['duration']:g} s",
+                           f"run failed: {(failed['error'] or '?')[:200]}", False))
     kilohertz = [r for r in runs if r["table"] == "goal" and r["rate_hz"] == 1000.0 and r["ok"]]
     checks = [(row, 1.0, False) for row in kilohertz or [pick("rates", 1000.0)]] + \
              [(pick("goal", 200.0) or pick("rates", 200.0), 2.0, True)]
@@ -893,7 +897,10 @@ def _late_at_decisions(row: dict) -> str:
     sub-interval length of the controller entry."""
     entry = yaml.safe_load(SCENARIO.read_text())["controllers"][CONTROLLER]
     per_subinterval = round(row["rate_hz"] * float(entry["T"]) / int(entry["n"]))
-    seqs = [seq for s in row["plants"] for seq in s.get("late_answer_seqs", []) if seq > 0]  # 0: the first answer
+    if any("late_answer_seqs" not in s for s in row["plants"]):
+        return "late answers not listed (a plant's stats_file has no late_answer_seqs)"
+    seqs = [seq for s in row["plants"] for seq in s["late_answer_seqs"] if seq > 0]  # 0: the first answer
+    per_subinterval = max(1, per_subinterval)
     near = sum(1 for seq in seqs if seq % per_subinterval <= 2)
     return (f"{near} of the {len(seqs)} late answers listed (sample 0 aside) are to a sample at, or within two "
             f"samples after, a sub-interval end of the learner (every {per_subinterval} samples)")

@@ -15,7 +15,7 @@ published the answer and how long it ran, and sorts the late answers into: *stat
 callback began more than half a period after the publish), *answered late* (it published more
 than half a period after), and *command late* (answered in time: the command took the rest of
 the period on its way, or the plant took it late), with how many fall at a learner's sub-interval
-end (docs/benchmarks.md, miss classes 4 and 8). ``--cpus`` (separate layout) puts each named node
+end and how late the plant loop's next tick came (docs/benchmarks.md, miss classes 4 and 8). ``--cpus`` (separate layout) puts each named node
 process on one CPU before it starts anything (``os.sched_setaffinity``; docs/benchmarks.md, class
 5: run it with and without to compare). Exit code 0 whatever the numbers.
 """
@@ -37,7 +37,7 @@ BENCH = Path(__file__).resolve().parent
 sys.path.insert(0, str(BENCH))
 
 import realtime  # noqa: E402  (bench/realtime.py: the same stack and launcher)
-from gpi_ros.launcher import launch  # noqa: E402
+from gpi_ros.launcher import LaunchError, launch  # noqa: E402
 from gpi_ros.nodes.sched import SCHED_FIFO_ENV  # noqa: E402
 
 LAYOUTS = {"composed": "one", "separate": "per_node"}
@@ -53,8 +53,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="separate layout: pin node processes to CPUs, e.g. plant_sim=0,gpi_controller=1")
     parser.add_argument("--keep", type=Path, default=None, metavar="DIR", help="keep the run (stats, traces) in DIR")
     args = parser.parse_args(argv)
-    if args.rate <= 0 or args.seconds <= 0:
-        parser.error("expected --rate > 0 and --seconds > 0")
+    entry = yaml.safe_load(realtime.SCENARIO.read_text())["controllers"][realtime.CONTROLLER]
+    subinterval = float(entry["T"]) / int(entry["n"])
+    if args.rate * subinterval < 1 or args.seconds <= 0:
+        parser.error(f"expected --rate >= {1 / subinterval:g} Hz (one sample per sub-interval of the learner, "
+                     f"{subinterval:g} s) and --seconds > 0")
     if args.cpus:
         usable = os.sched_getaffinity(0)
         for item in args.cpus.split(","):
@@ -73,6 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     saved = {k: os.environ.get(k) for k in ("PYTHONPATH", "GPI_ROS_TRACE_DIR", "GPI_ROS_BENCH_CPUS", SCHED_FIFO_ENV)}
     os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(BENCH / "site"), saved["PYTHONPATH"]]))
     os.environ["GPI_ROS_TRACE_DIR"] = str(trace_dir)
+    os.environ.pop("GPI_ROS_BENCH_CPUS", None)  # (an inherited one would pin what the report calls free)
+    os.environ.pop(SCHED_FIFO_ENV, None)
     if args.cpus:
         os.environ["GPI_ROS_BENCH_CPUS"] = args.cpus
     if args.sched_fifo:
@@ -80,47 +85,56 @@ def main(argv: list[str] | None = None) -> int:
     try:
         launch(stack, run_dir / "stack", record=False, progress=False, processes=setting.processes,
                timeout=30.0 + 3.0 * args.seconds)
+    except LaunchError as exc:
+        print(f"trace_callbacks: the run failed (logs in {run_dir / 'stack'}): {exc}", file=sys.stderr)
+        return 1
     finally:
         for key, value in saved.items():
             os.environ.pop(key, None) if value is None else os.environ.__setitem__(key, value)
     stats = json.loads(stats_files[0].read_text())
-    print(report(stats, trace_dir, args))
+    print(report(stats, trace_dir, args, round(args.rate * subinterval)))
+    print(f"\nrun directory (stats, traces): {run_dir}")
     return 0
 
 
-def report(stats: dict, trace_dir: Path, args) -> str:
-    """The table of the late answers and their classes."""
+def report(stats: dict, trace_dir: Path, args, per_subinterval: int) -> str:
+    """The table of the late answers and their classes (``per_subinterval``: samples per sub-interval)."""
     published = {int(s): t for f in trace_dir.glob("publishes_*.npy") for s, t in np.load(f)}
     callbacks: dict[int, tuple[float, float, float]] = {}
     for f in trace_dir.glob("callbacks_*.npy"):
         for seq, entered, first, left in np.load(f):
             callbacks.setdefault(int(seq), (entered, first, left))
-    entry = yaml.safe_load(realtime.SCENARIO.read_text())["controllers"][realtime.CONTROLLER]
-    per_subinterval = round(args.rate * float(entry["T"]) / int(entry["n"]))
     period = 1.0 / args.rate
-    late = [s for s in stats.get("late_answer_seqs", []) if s > 0]
+    late = [s for s in stats["late_answer_seqs"] if s > 0]  # (the plant's stats_file always lists them)
     classes: collections.Counter = collections.Counter()
     pinned = f", pinned {args.cpus}" if args.cpus else ""
     lines = [f"### {args.layout}, {args.rate:g} Hz, {args.seconds:g} s, SCHED_FIFO {args.sched_fifo or 'off'}{pinned}", "",
              f"missed {stats['missed_periods']} periods, {len(late)} late answers (sample 0 aside), latest answer "
              f"{stats['answer_latency_us']['max'] / 1e3:.2f} ms; callbacks traced: {len(callbacks)}", "",
-             "| seq | sub-interval end | publish → callback µs | callback → answer µs | callback µs | class |",
-             "|---|---|---|---|---|---|"]
+             "| seq | sub-interval end | publish → callback µs | callback → answer µs | callback µs | next tick late µs "
+             "| class |", "|---|---|---|---|---|---|---|"]
     for seq in late:
         at_end = seq % per_subinterval <= 2
+        # the plant's next publish after the nominal period: how late the loop's tick after this sample came
+        tick = (f"{(published[seq + 1] - published[seq] - period) * 1e6:.0f}"
+                if seq in published and seq + 1 in published else "")
         if seq not in callbacks or seq not in published:  # learned from in a backlog, not answered itself
             kind = "not answered (backlog)"
-            lines.append(f"| {seq} | {'yes' if at_end else ''} | | | | {kind} |")
+            lines.append(f"| {seq} | {'yes' if at_end else ''} | | | | {tick} | {kind} |")
         else:
             entered, first, left = callbacks[seq]
-            start, answer = entered - published[seq], (first - entered) if first else float("nan")
-            kind = ("state late" if start > period / 2 else "answered late" if start + answer > period / 2
-                    else "command late")
-            lines.append(f"| {seq} | {'yes' if at_end else ''} | {start * 1e6:.0f} | {answer * 1e6:.0f} | "
-                         f"{(left - entered) * 1e6:.0f} | {kind} |")
+            start = entered - published[seq]
+            if not first:  # the callback sent nothing (e.g. an ignored sample)
+                kind, answer = "no command from its callback", ""
+            else:
+                kind = ("state late" if start > period / 2 else "answered late" if first - published[seq] > period / 2
+                        else "command late")
+                answer = f"{(first - entered) * 1e6:.0f}"
+            lines.append(f"| {seq} | {'yes' if at_end else ''} | {start * 1e6:.0f} | {answer} | "
+                         f"{(left - entered) * 1e6:.0f} | {tick} | {kind} |")
         classes[(kind, at_end)] += 1
     lines += ["", "| class | at a sub-interval end | elsewhere |", "|---|---|---|"]
-    for kind in ("state late", "answered late", "command late", "not answered (backlog)"):
+    for kind in ("state late", "answered late", "command late", "no command from its callback", "not answered (backlog)"):
         lines.append(f"| {kind} | {classes[(kind, True)]} | {classes[(kind, False)]} |")
     return "\n".join(lines)
 

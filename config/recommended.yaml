@@ -30,7 +30,7 @@ controllers:
     W0: [0, 0, 0, 0, 0, 0, 0, 0, 0, 4]
   # the defaults tuned for this experiment's re-learning (issue 12, goal 7): fits accepted up to
   # cond(Phi) = 1e10 instead of 1e8, so the first update after the damage comes 0.64 s after the
-  # damage instead of 1.2 s (means over the probing seeds 0-7; J[30,60] 1.158 V*_d, the defaults 1.209).
+  # damage instead of 1.23 s (means over the probing seeds 0-7; J[30,60] 1.158 V*_d, the defaults 1.209).
   # For this noise-free 4-state plant at 1 kHz such fits are exact; not a default: on the suite's
   # 4-mass drifting chain it ends the first phase 2 % off K* (the defaults: 0.004 %), because a
   # fit's error grows with cond x the trapezoidal rule's O(h^2) row error (docs/algorithm.md)

@@ -136,8 +136,8 @@ def layout_note(stack, processes: str) -> str | None:
         return None
     return (f"note: real time at {rate_hz:g} Hz with each plant and its learner in one process: the learner's "
             "decisions (at its sub-interval ends) run on the plant's Python interpreter and can delay the plant's "
-            "next tick; at 1 kHz --separate (one process per node) held the periods better on a 2-core machine "
-            "(docs/benchmarks.md, miss class 4)")
+            "next tick; at 1 kHz --separate (one process per node) met the goals on late answers more often on "
+            "a 2-core machine (docs/benchmarks.md, miss class 4)")
 
 
 def _add_process_options(parser: argparse.ArgumentParser, default: str) -> None:
