@@ -78,6 +78,15 @@ def suite_plants(folder: Path) -> dict[str, dict]:
     return plants
 
 
+def run_one(scenario, name: str, entry: dict | None = None):
+    """``(trajectory, summary)`` of controller ``name`` of ``scenario`` run offline; with ``entry``,
+    of that entry under the name instead (the scenario's other controllers dropped)."""
+    if entry is not None:
+        scenario = parse_scenario({**copy.deepcopy(scenario.source), "controllers": {name: entry}})
+    traj = simulate(scenario, build_controller(scenario.controller(name), scenario), name)
+    return traj, summarize(scenario, {name: traj})["controllers"][name]
+
+
 def row(name: str, data: dict, learner: str) -> str:
     data = copy.deepcopy(data)
     data["controllers"] = {learner: data["controllers"][learner]}
@@ -85,8 +94,7 @@ def row(name: str, data: dict, learner: str) -> str:
         scenario = parse_scenario(data)
     except ConfigError as exc:  # a plant or event type this branch does not have
         return f"| {name} | {learner} | (not buildable here: {exc}) |"
-    traj = simulate(scenario, build_controller(scenario.controller(learner), scenario), learner)
-    s = summarize(scenario, {learner: traj})["controllers"][learner]
+    traj, s = run_one(scenario, learner)
     phases = scenario.phase_plants()
     restarts = []
     for i, (start, _) in enumerate(phases):
@@ -129,8 +137,7 @@ def paper_table() -> list[str]:
     lines = ["| controller (config/recommended.yaml) | J[0,30] | J[30,60] | J[30,60] / V*_d | detection | "
              "gain err 30 s / 60 s |", "|---|---|---|---|---|---|"]
     for name in ("gpi", "gpi_fast_relearn", "offpolicy", "gpi_windows"):
-        traj = simulate(scenario, build_controller(scenario.controller(name), scenario), name)
-        s = summarize(scenario, {name: traj})["controllers"][name]
+        _, s = run_one(scenario, name)
         V = s["optimal_cost_from_phase_start"][1]
         J = [p["J"] for p in s["J_phases"]]
         lines.append(f"| {name} | {J[0]:.4g} | {J[1]:.4g} | {J[1] / V:.3f} | {s['detection_delay_s'][0]:.2f} s | "
@@ -155,16 +162,12 @@ def seed_table() -> list[str]:
     for name, rise in (("gpi", 0.0), ("gpi", 100.0), ("gpi_fast_relearn", 100.0), ("offpolicy", 0.0),
                        ("offpolicy", 100.0)):
         ratios, firsts, errors = [], [], []
+        entry = scenario.source["controllers"][name]
+        damage = scenario.events[0].t
         for seed in SEEDS:
-            data = copy.deepcopy(scenario.source)
-            entry = data["controllers"][name]
-            data["controllers"] = {name: {**entry, "detect_rise": rise,
-                                          "probing": {**entry.get("probing", {}), "seed": seed}}}
-            one = parse_scenario(data)
-            traj = simulate(one, build_controller(one.controller(name), one), name)
-            s = summarize(one, {name: traj})["controllers"][name]
+            traj, s = run_one(scenario, name, {**entry, "detect_rise": rise,
+                                               "probing": {**entry.get("probing", {}), "seed": seed}})
             ratios.append(s["J_phases"][1]["J"] / s["optimal_cost_from_phase_start"][1])
-            damage = one.events[0].t
             firsts.append(next(e.t for e in traj.events if e.kind == "update" and e.t > damage) - damage)
             errors.append(max(s["gain_error"]))
         lines.append(f"| {name} | {rise:g} | " + " | ".join(f"{r:.3f}" for r in ratios)
@@ -190,11 +193,7 @@ def cond_table(suite: Path, only: list[str] | None = None) -> list[str]:
             continue
         scenario = load_scenario(path)
         for cond_max in (GpiConfig().cond_max, 1e10):
-            data = copy.deepcopy(scenario.source)
-            data["controllers"] = {"gpi": {**data["controllers"]["gpi"], "cond_max": cond_max}}
-            one = parse_scenario(data)
-            traj = simulate(one, build_controller(one.controller("gpi"), one), "gpi")
-            s = summarize(one, {"gpi": traj})["controllers"]["gpi"]
+            _, s = run_one(scenario, "gpi", {**scenario.source["controllers"]["gpi"], "cond_max": cond_max})
             ratios = [p["J"] / v for p, v in zip(s["J_phases"], s["optimal_cost_from_phase_start"])]
             lines.append(f"| {plant} | {cond_max:.0e} | " + " / ".join(f"{100 * g:.3g} %" for g in s["gain_error"])
                          + " | " + " / ".join(f"{r:.3f}" for r in ratios) + " | "

@@ -890,18 +890,27 @@ def _goals(runs: list[dict], quick: bool) -> list[str]:
     return lines
 
 
-def _late_at_decisions(row: dict) -> str:
-    """How many of a run's late answers (> 1 period) answer a sample at or right after a sub-interval
-    end of the learner, where it decides (its change test, and at a window end its fit): the plants'
-    ``late_answer_seqs`` (the first :data:`plant_sim.plant_node.MISSED_SEQS_KEPT` of each) against the
-    sub-interval length of the controller entry."""
+def subinterval_seconds() -> float:
+    """The sub-interval length ``T / n`` (s) of the runs' controller entry, where its learner decides."""
     entry = yaml.safe_load(SCENARIO.read_text())["controllers"][CONTROLLER]
-    per_subinterval = round(row["rate_hz"] * float(entry["T"]) / int(entry["n"]))
+    return float(entry["T"]) / int(entry["n"])
+
+
+def near_subinterval_end(seq: int, per_subinterval: int) -> bool:
+    """Whether sample ``seq`` is at, or within two samples after, a sub-interval end (``per_subinterval``
+    samples each): the learner's change test runs there, and at a window end its fit."""
+    return seq % per_subinterval <= 2
+
+
+def _late_at_decisions(row: dict) -> str:
+    """How many of a run's late answers (> 1 period) answer a sample near a sub-interval end of the
+    learner (:func:`near_subinterval_end`): the plants' ``late_answer_seqs`` (the first
+    :data:`plant_sim.plant_node.MISSED_SEQS_KEPT` of each)."""
     if any("late_answer_seqs" not in s for s in row["plants"]):
         return "late answers not listed (a plant's stats_file has no late_answer_seqs)"
+    per_subinterval = max(1, round(row["rate_hz"] * subinterval_seconds()))
     seqs = [seq for s in row["plants"] for seq in s["late_answer_seqs"] if seq > 0]  # 0: the first answer
-    per_subinterval = max(1, per_subinterval)
-    near = sum(1 for seq in seqs if seq % per_subinterval <= 2)
+    near = sum(near_subinterval_end(seq, per_subinterval) for seq in seqs)
     return (f"{near} of the {len(seqs)} late answers listed (sample 0 aside) are to a sample at, or within two "
             f"samples after, a sub-interval end of the learner (every {per_subinterval} samples)")
 

@@ -31,7 +31,6 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 BENCH = Path(__file__).resolve().parent
 sys.path.insert(0, str(BENCH))
@@ -53,8 +52,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="separate layout: pin node processes to CPUs, e.g. plant_sim=0,gpi_controller=1")
     parser.add_argument("--keep", type=Path, default=None, metavar="DIR", help="keep the run (stats, traces) in DIR")
     args = parser.parse_args(argv)
-    entry = yaml.safe_load(realtime.SCENARIO.read_text())["controllers"][realtime.CONTROLLER]
-    subinterval = float(entry["T"]) / int(entry["n"])
+    subinterval = realtime.subinterval_seconds()
     if args.rate * subinterval < 1 or args.seconds <= 0:
         parser.error(f"expected --rate >= {1 / subinterval:g} Hz (one sample per sub-interval of the learner, "
                      f"{subinterval:g} s) and --seconds > 0")
@@ -114,7 +112,7 @@ def report(stats: dict, trace_dir: Path, args, per_subinterval: int) -> str:
              "| seq | sub-interval end | publish → callback µs | callback → answer µs | callback µs | next tick late µs "
              "| class |", "|---|---|---|---|---|---|---|"]
     for seq in late:
-        at_end = seq % per_subinterval <= 2
+        at_end = realtime.near_subinterval_end(seq, per_subinterval)
         # the plant's next publish after the nominal period: how late the loop's tick after this sample came
         tick = (f"{(published[seq + 1] - published[seq] - period) * 1e6:.0f}"
                 if seq in published and seq + 1 in published else "")

@@ -140,6 +140,12 @@ def layout_note(stack, processes: str) -> str | None:
             "a 2-core machine (docs/benchmarks.md, miss class 4)")
 
 
+def _print_layout_note(stack, processes: str) -> None:
+    note = layout_note(stack, processes)
+    if note:
+        print(note, file=sys.stderr)
+
+
 def _add_process_options(parser: argparse.ArgumentParser, default: str) -> None:
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--separate", action="store_true", help=f"one process per node (default: {default})")
@@ -159,9 +165,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
     run_dir = Path(args.out) if args.out else default_run_dir(stack.scenario.name)
     print(f"launching {len(stack.nodes)} nodes ({stack.layout}, {stack.clock_mode} at {stack.scenario.rate_hz:g} Hz) "
           f"into {run_dir}", file=sys.stderr)
-    note = layout_note(stack, _processes(args))
-    if note:
-        print(note, file=sys.stderr)
+    _print_layout_note(stack, _processes(args))
     result = launch(stack, run_dir, record=not args.no_record, processes=_processes(args), executor_kind=args.executor)
     print(f"finished in {result.wall_time:.1f} s", file=sys.stderr)
     for line in result.missed_warnings() + result.recording_warnings():
@@ -190,9 +194,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(f"demo: {stack.scenario.name} through ROS 2 ({', '.join(stack.controllers)} side by side, "
           f"{stack.clock_mode}, {PROCESS_LAYOUTS[_processes(args)]}), "
           f"output in {out}", file=sys.stderr)
-    note = layout_note(stack, _processes(args))
-    if note:
-        print(note, file=sys.stderr)
+    _print_layout_note(stack, _processes(args))
     result = launch(stack, out, processes=_processes(args))
     print(f"run finished in {result.wall_time:.1f} s wall; analysing {result.bag}", file=sys.stderr)
     summary = analyze([result.bag], out / "analysis")
