@@ -42,7 +42,9 @@ Every measurement uses the scenarios of ``config/paper.yaml`` and
    R factors (:mod:`gpi_ros.core.row_factor`) each solve has ``2L + 1`` (gpi) or ``2L + mn`` rows,
    and the rows also print: the same update solving every row (factors off), the same update as the
    fits were at commit b81a74a (cond(Phi) from the singular values at every solve, the prepared rows
-   merged with the open window at the decision), the compressed solve's floor, and the sub-interval
+   merged with the open window at the decision), the same update folding the rows still pending when it
+   reads them (the row factors at commit 1289bf1: since then they are stacked on the triangles, see
+   gpi_ros/core/row_factor.py), the compressed solve's floor, and the sub-interval
    ends of the window before the update (where the factors are folded and merged, and the early fits
    run).
 
@@ -321,6 +323,13 @@ def bench_suite_update(calls: int) -> list[Row]:
                         config="chain6_two_damages: n = 12, L = 78", controller=name,
                         median=statistics.median(before), min=min(before), mean=statistics.fmean(before),
                         p99=float(np.percentile(before, 99)), max=max(before), n=len(before)))
+        with pending_rows_folded():  # the same decision, the rows still pending folded when it reads them
+            folded, _ = time_decide(capture, calls, check=False)
+        rows.append(Row(group="suite update", what="the same update folding the rows still pending when it "
+                        "reads them (the row factors at commit 1289bf1)",
+                        config="chain6_two_damages: n = 12, L = 78", controller=name,
+                        median=statistics.median(folded), min=min(folded), mean=statistics.fmean(folded),
+                        p99=float(np.percentile(folded, 99)), max=max(folded), n=len(folded)))
         closes = time_window_closes(capture, scenario, name)
         rows.append(Row(group="suite update", what="the sub-interval ends of that window before it (early fits, "
                         "R-factor folds and merges)", config="chain6_two_damages: n = 12, L = 78", controller=name,
@@ -434,6 +443,29 @@ def rows_solved_as_they_are(learner_class: type) -> Iterator[None]:
         yield
     finally:
         learner_class._factor_of = factor_of
+
+
+@contextlib.contextmanager
+def pending_rows_folded() -> Iterator[None]:
+    """Within the block a factor read from the open window folds the rows still pending into the
+    segment's triangle and every prepared one (LAPACK ``dtpqrt``) instead of stacking them on the
+    triangle it returns: the decision as it was before the stacking, item 5's comparison."""
+    from gpi_ros.core.row_factor import _Segment
+
+    with_pending = _Segment._with_pending
+
+    def folded(self, R):
+        if not self._waiting:
+            return R
+        start = next((k for k, (_, followed) in self.followers.items() if followed is R), None)
+        self.flush()
+        return self.R if start is None else self.followers[start][1]
+
+    _Segment._with_pending = folded
+    try:
+        yield
+    finally:
+        _Segment._with_pending = with_pending
 
 
 def without_followers(capture: Capture) -> Capture:

@@ -120,3 +120,19 @@ def test_a_refusal_text_gives_the_value_or_the_bracket():
     assert describe_cond("cond(Phi)", fit) == f"cond(Phi) >= {fit.low:.3g}" and fit.low > 1e8
     exact = fit.cond
     assert describe_cond("cond(Phi)", fit) == f"cond(Phi) = {exact:.3g}"
+
+
+def test_a_fit_the_upper_end_accepts_computes_no_lower_bound_nor_singular_values(monkeypatch):
+    # the common case of a sweep: cond well below cond_max. The power steps (the lower end) and the
+    # singular values are computed only when asked for, and then agree with numpy
+    import gpi_ros.core.least_squares as module
+    A, b = _system(157, 78, 1e4)
+    calls = []
+    lower_norm = module._lower_norm
+    monkeypatch.setattr(module, "_lower_norm", lambda M: calls.append(M.shape) or lower_norm(M))
+    fit = solve(A, b)
+    assert not fit.cond_over(1e8) and not fit.cond_known and calls == []
+    exact = np.linalg.cond(A)
+    assert fit.high >= exact * (1 - 1e-9)
+    assert fit.low <= exact * (1 + 1e-9) and calls == [(78, 78), (78, 78)]
+    np.testing.assert_allclose(fit.cond, exact, rtol=1e-9)

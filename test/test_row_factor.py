@@ -30,12 +30,16 @@ def _stream(rng, sizes, columns):
     return rng.standard_normal((groups.size, columns)) * scale, groups
 
 
-def _check(factor, rows, groups, anchored=True):
+def _check(factor, rows, groups, anchored=True, block=None):
+    # R'R = Y'Y; R is the triangle, with the rows not folded yet (fewer than a block) stacked on top
     A = cumulative_by_group(rows, groups) if anchored else rows
     assert factor is not None and factor.rows == A.shape[0]
     gram = A.T @ A
     np.testing.assert_allclose(factor.R.T @ factor.R, gram, rtol=1e-10, atol=1e-12 * np.abs(gram).max())
-    assert np.array_equal(factor.R, np.triu(factor.R))
+    columns = A.shape[1]
+    triangle = factor.R[-columns:]
+    assert np.array_equal(triangle, np.triu(triangle))
+    assert factor.R.shape[0] - columns < (block or columns + 1)
     np.testing.assert_allclose(factor.column_sums, A.sum(axis=0), rtol=1e-12, atol=1e-9 * np.abs(A).max())
 
 
@@ -51,16 +55,16 @@ def test_factor_of_the_newest_rows_is_their_triangle(block, anchored):
         factors.append(row, int(group))
     assert factors.total == rows.shape[0]
     for k in (20, 40, 47):  # one, two, three windows (one of 7 rows)
-        _check(factors.of_newest(k), rows[-k:], groups[-k:], anchored)
+        _check(factors.of_newest(k), rows[-k:], groups[-k:], anchored, block)
     for k in (5, 21, 33, 60):  # sets that start inside a window: its tail anchored from their first row
-        _check(factors.of_newest(k), rows[-k:], groups[-k:], anchored)
+        _check(factors.of_newest(k), rows[-k:], groups[-k:], anchored, block)
     factors.prepare(80 - 55)   # a prepared merge from inside a window serves the set from there
     assert (25, 60) in factors._merged
-    _check(factors.of_newest(55), rows[-55:], groups[-55:], anchored)
+    _check(factors.of_newest(55), rows[-55:], groups[-55:], anchored, block)
     assert factors.of_newest(61) is None and factors.of_newest(0) is None  # beyond the span; no rows
     factors.append(rows[0], 5)  # a new window: the windows no decision reaches any more are dropped
     assert factors._segments[0].first == 13
-    _check(factors.of_newest(48), np.vstack((rows[-47:], rows[:1])), np.r_[groups[-47:], 5], anchored)
+    _check(factors.of_newest(48), np.vstack((rows[-47:], rows[:1])), np.r_[groups[-47:], 5], anchored, block)
 
 
 def test_worth_it_only_from_as_many_rows_as_columns():
@@ -91,9 +95,9 @@ def test_prepared_merge_is_the_same_factor_and_cached():
         factors.append(row, int(group))
     factors.prepare(0)                      # the three finished windows merged before the decision
     assert len(factors._merged) == 1
-    _check(factors.of_newest(34), rows, groups)
+    _check(factors.of_newest(34), rows, groups, block=4)
     factors.append(rows[-1], int(groups[-1]))  # the open window grows: the prepared merge still serves
-    _check(factors.of_newest(35), np.vstack((rows, rows[-1])), np.r_[groups, groups[-1]])
+    _check(factors.of_newest(35), np.vstack((rows, rows[-1])), np.r_[groups, groups[-1]], block=4)
     assert len(factors._merged) == 1
 
 
@@ -117,8 +121,56 @@ def test_a_prepared_start_follows_the_open_window_without_a_merge(monkeypatch, p
     monkeypatch.setattr(module, "merge", lambda *a: merges.append(a) or pytest.fail("merged"))
     for k in range(upto, rows.shape[0]):
         factors.append(rows[k], int(groups[k]))
-        _check(factors.of_newest(k + 1 - 5), rows[5 : k + 1], groups[5 : k + 1])
+        _check(factors.of_newest(k + 1 - 5), rows[5 : k + 1], groups[5 : k + 1], block=4)
     assert not merges
+
+
+def test_reading_a_factor_folds_nothing_the_pending_rows_are_stacked(monkeypatch):
+    # a decision reads the open window's factor and a prepared one while 3 rows of a block of 4 wait:
+    # no fold (LAPACK dtpqrt) at the reading, those rows stacked under the triangles; the next row
+    # fills the block and folds it (the segment's triangle and the one prepared), and a new window
+    # folds the closed one's pending rows into its own triangle only (nothing reads its followers)
+    rng = np.random.default_rng(4)
+    rows, groups = _stream(rng, [10, 7, 1], 6)
+    factors = RowFactors(6, span=40, anchored=True, block=4)
+    for row, group in zip(rows[:11], groups[:11]):
+        factors.append(row, int(group))
+    factors.prepare(2)
+    import gpi_ros.core.row_factor as module
+    folds = []
+    fold = module._fold
+    monkeypatch.setattr(module, "_fold", lambda *a, **k: folds.append(a[1].shape[0]) or fold(*a, **k))
+    for k in range(11, 14):
+        factors.append(rows[k], int(groups[k]))
+    assert folds == []
+    own, prepared = factors.of_newest(4), factors.of_newest(12)
+    assert folds == [] and own.R.shape == prepared.R.shape == (6 + 3, 6)
+    _check(own, rows[10:14], groups[10:14], block=4)
+    _check(prepared, rows[2:14], groups[2:14], block=4)
+    factors.append(rows[14], int(groups[14]))
+    assert folds == [4, 4]
+    for k in range(15, 18):
+        factors.append(rows[k], int(groups[k]))
+    assert folds == [4, 4, 2]  # the 7-row window's last 2 rows, into its own triangle
+    _check(factors.of_newest(8), rows[10:18], groups[10:18], block=4)
+
+
+@pytest.mark.parametrize("window", [11, 14, 16])
+def test_a_prepared_window_end_reads_its_triangles_with_one_row_stacked(window):
+    # the learners prepare at a window's first row (which folds it); one row before the window's end
+    # the pending rows are folded, so the decision's factors (the window's own and the prepared one)
+    # carry one stacked row, where they would carry 2, 3 and 3 (blocks of 4)
+    rng = np.random.default_rng(6)
+    rows, groups = _stream(rng, [window, window], 6)
+    factors = RowFactors(6, span=2 * window, anchored=True, block=4)
+    for k, (row, group) in enumerate(zip(rows, groups)):
+        factors.append(row, int(group))
+        if k == window:  # the second window's first row
+            factors.prepare_window_end({window, 2 * window}, window, factors.total)
+    own, both = factors.of_newest(window), factors.of_newest(2 * window)
+    assert own.R.shape == both.R.shape == (6 + 1, 6)
+    _check(own, rows[window:], groups[window:], block=2)
+    _check(both, rows, groups, block=2)
 
 
 def test_restart_keeps_the_kept_rows_anchored_from_their_first():
@@ -135,8 +187,8 @@ def test_restart_keeps_the_kept_rows_anchored_from_their_first():
     for row in more:
         factors.append(row, 2)
     kept_and_new = np.vstack((rows[-3:], more))
-    _check(factors.of_newest(9), kept_and_new, np.r_[groups[-3:], [2] * 6])
-    _check(factors.of_newest(6), more, np.full(6, 2))
+    _check(factors.of_newest(9), kept_and_new, np.r_[groups[-3:], [2] * 6], block=3)
+    _check(factors.of_newest(6), more, np.full(6, 2), block=3)
     assert factors.of_newest(10) is None and factors.of_newest(12) is None  # the rows before the restart are gone
 
 

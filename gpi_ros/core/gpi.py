@@ -380,6 +380,7 @@ class GpiLearner(WindowedLearner):
                          if self._linear and self.config.mode == "robust" else None)
         if self._linear:
             self._vech, self._vech_units = vech_units(n)  # I_xx = Σ_k vech(I_xx)_k U_k
+            self._vech_index = np.arange(L)
         self._prev_D: np.ndarray | None = None  # D(x_prev), cached between batches
         self._last_fit: Solution | None = None  # the first fit of the last sweep sequence (its cond is reported)
         self._own_rows_of: np.ndarray | None = None  # weights the stored phi_own/psi_own rows are for
@@ -516,15 +517,24 @@ class GpiLearner(WindowedLearner):
     def _factored_rows(self, factor: RowFactor, E: np.ndarray) -> _System:
         """``(R G_Φ(E), R g_Ψ(E))``: the rows of :func:`_gpi_rows` for ``E`` compressed to ``2L + 1``
         (row_factor module). With ``C(E)`` the ``S_l E`` of each ``vech`` unit (``S_l E = vech(I_xx,l) C``),
-        ``G_Φ = [I; ½C; 0]`` and ``g_Ψ = [0; ¼CE; 1]``."""
+        ``G_Φ = [I; ½C; 0]`` and ``g_Ψ = [0; ¼CE; 1]``.
+
+        ``C = Z M`` has rank ``≤ nm``: ``Z`` (``L x nm``) holds ``vec(U_k V R⁻¹)`` of each unit ``U_k``
+        and ``M`` (``nm x L``) the input map (:meth:`_dd_of_ixx`), so ``R_x C = (R_x Z) M`` costs
+        ``2 (2L + 1) L nm`` multiplications instead of ``(2L + 1) L²`` (a third at n = 12, m = 1)."""
         L = self.L
-        C = self._dd_of_ixx(self._vech_units, E)              # (L, L)
+        VR = np.einsum("klm,l->km", self._D3, E) @ self._Rinv  # (n, m)
+        i, j = self._vech
+        Z = np.zeros((L,) + VR.shape)                            # U_k VR: rows i, j of it are VR[j], VR[i]
+        Z[self._vech_index, j] = VR[i]
+        Z[self._vech_index, i] = VR[j]
+        Z = Z.reshape(L, -1)
         R = factor.R
-        Rx = R[:, L : 2 * L]
-        CE = 0.25 * (C @ E)
-        Phi = R[:, :L] + 0.5 * (Rx @ C)
-        Psi = R[:, 2 * L] + Rx @ CE
-        total = float(factor.column_sums[2 * L] + factor.column_sums[L : 2 * L] @ CE)  # Σ_l Ψ̂_l
+        RZ = R[:, L : 2 * L] @ Z                                 # (rows, nm)
+        ME = 0.25 * (self._Dm2 @ E)                              # ¼ C E = Z ME
+        Phi = R[:, :L] + (self._Dm2.T @ (0.5 * RZ).T).T  # (Fortran order, as R and the solve's QR)
+        Psi = R[:, 2 * L] + RZ @ ME
+        total = float(factor.column_sums[2 * L] + (factor.column_sums[L : 2 * L] @ Z) @ ME)  # Σ_l Ψ̂_l
         return _System(Phi, Psi, total, factor.rows)
 
     def _fold_row(self, row: int) -> None:

@@ -25,7 +25,8 @@ The singular values of ``R`` are the most expensive step (0.35 ms of a 0.55 ms s
     \qquad \underline{κ} = \underline{\|R\|}\,\underline{\|R^{-1}\|} \le κ_2(R)
     \le \overline{\|R\|}\,\overline{\|R^{-1}\|} = \overline{κ}
 
-with ``‖M‖`` from below by two power steps (``‖Mv‖ ≤ ‖M‖₂`` for every unit ``v``). On the
+with ``‖M‖`` from below by two power steps (``‖Mv‖ ≤ ‖M‖₂`` for every unit ``v``), computed only
+when the upper end does not decide (:attr:`Solution.low`: an accepted fit never needs them). On the
 suite's 6-mass chain the bracket is tight (``κ̄/κ`` median 1.5, at most 2.9; ``κ/κ̲`` median 1.0,
 at most 2.7) and decides 94 % of the comparisons with ``cond_max``; :meth:`Solution.cond_over`
 computes the singular values only when ``cond_max`` falls inside it (with a 0.1 % margin for the
@@ -58,15 +59,25 @@ class Solution:
     rank : int
         The numerical rank (numpy.linalg.pinv's cut-off).
     low, high : float
-        A bracket ``low <= cond(Φ̂) <= high`` (both ``cond`` once it is known).
+        A bracket ``low <= cond(Φ̂) <= high`` (both ``cond`` once it is known). ``high`` comes with
+        the solution; ``low`` (the power steps) is computed on its first use: an accepted fit, whose
+        ``high`` is below ``cond_max``, never needs it.
     """
 
-    __slots__ = ("W", "rank", "low", "high", "_R", "_cond")
+    __slots__ = ("W", "rank", "high", "_low", "_R", "_inverse", "_cond")
 
     def __init__(self, W: np.ndarray, rank: int, cond: float | None, R: np.ndarray | None = None,
-                 low: float = 0.0, high: float = math.inf) -> None:
-        self.W, self.rank, self._R, self._cond = W, rank, R, cond
-        self.low, self.high = (cond, cond) if cond is not None else (low, high)
+                 inverse: np.ndarray | None = None, high: float = math.inf) -> None:
+        self.W, self.rank, self._R, self._inverse, self._cond = W, rank, R, inverse, cond
+        self.high = cond if cond is not None else high
+        self._low = cond if cond is not None else (None if inverse is not None and math.isfinite(high) else 0.0)
+
+    @property
+    def low(self) -> float:
+        """The bracket's lower end (computed on the first use)."""
+        if self._low is None:
+            self._low = _lower_norm(self._R) * _lower_norm(self._inverse)
+        return self._low
 
     @property
     def cond_known(self) -> bool:
@@ -81,7 +92,7 @@ class Solution:
             if info != 0:
                 raise np.linalg.LinAlgError(f"singular values of R: LAPACK dgesdd info = {info}")
             self._cond = float(svals[0] / svals[-1]) if svals[-1] > 0 else math.inf
-            self.low = self.high = self._cond
+            self._low = self.high = self._cond
         return self._cond
 
     def cond_over(self, limit: float) -> bool:
@@ -102,11 +113,15 @@ def describe_cond(name: str, solution: Solution) -> str:
     return f"{name} >= {solution.low:.3g}"
 
 
-def _norm_bounds(M: np.ndarray) -> tuple[float, float]:
-    """``(lower, upper)`` bounds of ``‖M‖₂``: power steps from below, the Frobenius norm above."""
-    flat = M.ravel()
+def _frobenius(M: np.ndarray) -> float:
+    """``‖M‖_F``, an upper bound of ``‖M‖₂`` (inf when it overflows: ``R⁻¹`` of a nearly singular ``R``)."""
+    flat = M.ravel(order="K")  # (a view in the array's own order: LAPACK's are Fortran-ordered)
     with np.errstate(over="ignore", invalid="ignore"):
-        upper = math.sqrt(float(flat @ flat))
+        return math.sqrt(float(flat @ flat))
+
+
+def _lower_norm(M: np.ndarray) -> float:
+    """A lower bound of ``‖M‖₂`` by power steps (``‖Mv‖ ≤ ‖M‖₂ ‖v‖`` for every ``v``)."""
     lower = 0.0
     with np.errstate(over="ignore", invalid="ignore"):  # (R⁻¹ of a nearly singular R: inf/NaN bound nothing)
         v = M.T @ M.sum(axis=1)  # (M'M 1: a start that a dominant singular direction rarely misses)
@@ -117,18 +132,19 @@ def _norm_bounds(M: np.ndarray) -> tuple[float, float]:
             w = M @ v
             lower = max(lower, math.sqrt(float(w @ w)) / size)
             v = M.T @ w
-    return (lower if math.isfinite(lower) else 0.0), upper
+    return lower if math.isfinite(lower) else 0.0
 
 
-def _cond_bracket(R: np.ndarray) -> tuple[float, float]:
-    """``(low, high)`` with ``low <= cond(R) <= high`` for an upper triangular ``R`` (module docstring);
-    ``(0, inf)`` when ``R⁻¹`` does not exist or is not finite."""
-    inverse, info = lapack.dtrtri(R)
-    if info != 0:
-        return 0.0, math.inf
-    (r_low, r_high), (i_low, i_high) = _norm_bounds(R), _norm_bounds(inverse)
-    low, high = r_low * i_low, r_high * i_high
-    return (low, high) if math.isfinite(high) else (0.0, math.inf)
+def _upper_triangle(M: np.ndarray) -> np.ndarray:
+    """``numpy.triu(M)`` of a square ``M`` (the same ``where``), Fortran-ordered like LAPACK's output
+    (the LAPACK calls on it then copy nothing), its mask cached."""
+    mask = _TRIANGLE_MASKS.get(M.shape[0])
+    if mask is None:
+        mask = _TRIANGLE_MASKS.setdefault(M.shape[0], np.asfortranarray(np.triu(np.ones(M.shape, dtype=bool))))
+    return np.where(mask, M, 0.0)
+
+
+_TRIANGLE_MASKS: dict[int, np.ndarray] = {}
 
 
 def solve(Phi: np.ndarray, Psi: np.ndarray, rows: int | None = None, bracket: bool = True) -> Solution:
@@ -145,14 +161,18 @@ def solve(Phi: np.ndarray, Psi: np.ndarray, rows: int | None = None, bracket: bo
         augmented[:, L] = Psi
         qr, _, _, info = lapack.dgeqrf(augmented, overwrite_a=1)
         if info == 0:
-            R, top = np.triu(qr[:L, :L]), qr[:L, L]
-            low, high = _cond_bracket(R) if bracket else (0.0, math.inf)
+            R, top = _upper_triangle(qr[:L, :L]), qr[:L, L]
+            inverse, info = lapack.dtrtri(R) if bracket else (None, 1)
+            high = _frobenius(R) * _frobenius(inverse) if info == 0 else math.inf
+            if not math.isfinite(high):  # (no R⁻¹, or one too large to bound anything)
+                inverse, high = None, math.inf
+            fit = Solution(None, L, None, R, inverse, high)
             full_rank_below = 1.0 / (max(rows, L) * _EPS)  # the cut-off: full rank iff cond < this
-            if high * _MARGIN <= full_rank_below:  # certainly full rank: the singular values can wait
-                W, info = lapack.dtrtrs(R, top)
+            if fit.high * _MARGIN <= full_rank_below:  # certainly full rank: the singular values can wait
+                fit.W, info = lapack.dtrtrs(R, top)
                 if info == 0:
-                    return Solution(W, L, None, R, low, high)
-            elif low < full_rank_below * _MARGIN:  # not certainly short: the singular values decide
+                    return fit
+            elif fit.low < full_rank_below * _MARGIN:  # not certainly short: the singular values decide
                 _, svals, _, info = lapack.dgesdd(R, compute_uv=0)
                 if info == 0 and np.all(np.isfinite(svals)) and svals[-1] > max(rows, L) * _EPS * svals[0]:
                     W, info = lapack.dtrtrs(R, top)

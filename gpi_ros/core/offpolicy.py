@@ -29,6 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy.linalg import lapack
 
 from .basis import QuadraticBasis
 from .detection import ChangeDetector
@@ -171,6 +172,7 @@ class OffPolicyLearner(WindowedLearner):
         # (row_factor module): 2L + mn rows per solve instead of every row the fit reads
         self._factors = RowFactors(2 * self.L + m * n, span=self._learn_rows, anchored=True)
         self._vech, self._vech_units = vech_units(n)              # I_xx = Σ_k vech(I_xx)_k U_k
+        self._vech_index = np.arange(self._vech[0].size)
         # coupling 2 vec(R I_ux) = vec(I_ux) G_ux (row-major vec of m x n)
         self._G_ux = np.stack([2.0 * (self.R @ E.reshape(m, n)).ravel() for E in np.eye(m * n)])
         self.iteration = 0
@@ -249,11 +251,16 @@ class OffPolicyLearner(WindowedLearner):
         ``φ`` differences to the ``W`` columns and ``I_ux`` (``G_ux``), ``I_xx`` (``2 vec(R K U_k)``) to
         the coupling; ``g_b`` maps ``vech I_xx`` to ``⟨Q + K'RK, U_k⟩``."""
         L, mn = self.L, self.m * self.n_states
-        U = self._vech_units
-        G_xx = 2.0 * np.einsum("ij,kjn->kin", self.R @ K, U).reshape(U.shape[0], mn)
-        w = np.einsum("ij,kij->k", self.Q + K.T @ self.R @ K, U)
+        i, j = self._vech  # the unit U_k has its ones at (i_k, j_k) and (j_k, i_k)
+        RK = self.R @ K
+        G_xx = np.zeros((L, self.m, self.n_states))  # R K U_k: columns j_k, i_k of it are R K's columns i_k, j_k
+        G_xx[self._vech_index, :, j] = RK[:, i].T
+        G_xx[self._vech_index, :, i] = RK[:, j].T
+        G_xx = 2.0 * G_xx.reshape(L, mn)
+        S = self.Q + K.T @ RK
+        w = np.where(i == j, S[i, j], S[i, j] + S[j, i])  # ⟨S, U_k⟩
         R = factor.R
-        A = np.empty((R.shape[0], L + mn))
+        A = np.empty((R.shape[0], L + mn), order="F")  # (the solve's QR is Fortran-ordered)
         A[:, :L] = R[:, :L]
         A[:, L:] = R[:, L : L + mn] @ self._G_ux + R[:, L + mn :] @ G_xx
         return A, R[:, L + mn :] @ w
@@ -410,7 +417,8 @@ class OffPolicyLearner(WindowedLearner):
                 excitation = i == 0
                 break
             P = self.basis.to_matrix(z[: self.L])
-            if not np.all(np.isfinite(z)) or np.min(np.linalg.eigvalsh(P)) <= 0.0:
+            # (positive definite iff its Cholesky factor exists: LAPACK dpotrf, a tenth of an eigvalsh)
+            if not np.all(np.isfinite(z)) or lapack.dpotrf(P)[1] != 0:
                 problem = f"{_NOT_PD} (evaluated gain not stabilizing)"
                 break
             if accepted is not None:  # Kleinman: P_{i+1} <= P_i on the data of one plant

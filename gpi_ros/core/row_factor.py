@@ -29,11 +29,21 @@ together (one ``dtpqrt`` call costs about the same for 1 row as for 8 at c = 157
 the ``k`` newest rows exists when they start at a segment's first row: it is the segments'
 triangles merged (a triangle on a triangle, ``dtpqrt`` with a triangular block). The rows a
 decision will read can be prepared before it (:meth:`RowFactors.prepare`): the finished segments
-merged once, and the open segment's rows folded on that triangle as they come (each block of
-rows is folded into the open segment's own triangle and into each prepared one), so the decision
-pays no merge, only the fold of the rows still pending. A row set that starts inside a segment (after a window cut short by a
-data break, or a restart's kept rows, the newest ``k`` rows rarely start at a window) takes that
-segment's tail from the raw rows kept for the purpose, anchored from its first row, in one fold.
+merged once, and the open segment's rows folded on that triangle as they come (each block of rows is
+folded into the open segment's own triangle and into each prepared one), so the decision pays no
+merge. Nor does it fold the rows still pending (fewer than a block): a factor read from the open
+segment is its triangle with those rows stacked on top of it (``R`` of ``c + p`` rows, ``R'R = Y'Y``
+all the same), which the solve's QR reduces at the cost of ``p`` more rows (one ``dtpqrt`` fold
+costs 0.12-0.18 ms at c = 157, a few rows more in each solve about 10 µs: on top, not below, because
+``R G(E)`` keeps most of ``R``'s triangle and LAPACK's Householder steps skip the zeros at the end
+of their vectors, which rows below would fill); they are folded when the block fills or the segment
+closes, and one row before a prepared window end (:meth:`RowFactors.prepare_window_end`): its
+decision then stacks one row, not up to ``block - 1`` (each stacked row lengthens the Householder
+vectors of the triangle's columns; the off-policy learner's first ``L`` columns are ``R``'s own, a
+QR of 17 µs on the triangle alone, 69 µs with 5 rows stacked at n = 12). A row set that starts
+inside a segment (after a window cut short by a data break, or a restart's kept rows, the newest
+``k`` rows rarely start at a window) takes that segment's tail from the raw rows kept for the
+purpose, anchored from its first row, in one fold.
 """
 
 from __future__ import annotations
@@ -74,7 +84,11 @@ def vech_units(n: int) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
 
 @dataclass
 class RowFactor:
-    """``R`` with ``R'R = Y'Y`` of a row set, with ``1'Y`` (the sums of its rows) and its row count."""
+    """``R`` with ``R'R = Y'Y`` of a row set, with ``1'Y`` (the sums of its rows) and its row count.
+
+    ``R`` is upper triangular (``c x c``), or, read from the open segment, that triangle with the
+    rows not folded yet stacked on top of it (``(p + c) x c``, ``p`` below the block size).
+    """
 
     R: np.ndarray
     column_sums: np.ndarray
@@ -91,7 +105,7 @@ def _fold(R: np.ndarray, rows: np.ndarray, triangular: bool = False) -> np.ndarr
 
 
 def merge(upper: RowFactor, lower: RowFactor) -> RowFactor:
-    """The factor of two row sets together (the triangles stacked and reduced)."""
+    """The factor of two row sets together (the triangles stacked and reduced; both triangular)."""
     R = _fold(np.array(upper.R, order="F"), lower.R, triangular=True)
     return RowFactor(R, upper.column_sums + lower.column_sums, upper.rows + lower.rows)
 
@@ -125,6 +139,15 @@ class _Segment:
         if self._waiting == self.block:
             self.flush()
 
+    def close(self) -> None:
+        """The segment's window ended: no decision reads its followers any more; fold what is pending."""
+        self.followers.clear()
+        self.flush()
+
+    def flush_unless_full_with_one_more(self) -> None:
+        if self._waiting + 1 < self.block:
+            self.flush()
+
     def flush(self) -> None:
         if self._waiting:
             rows = self._pending[: self._waiting]
@@ -142,16 +165,31 @@ class _Segment:
         self.followers[start] = (older, R)
 
     def followed(self, start: int) -> RowFactor | None:
-        """The factor of the rows ``[start, end)`` if it is followed (:meth:`follow`)."""
+        """The factor of the rows ``[start, end)`` if it is followed (:meth:`follow`), the rows still
+        pending stacked on top of its triangle."""
         if start not in self.followers:
             return None
-        self.flush()
         older, R = self.followers[start]
-        return RowFactor(R, older.column_sums + self.column_sums, older.rows + self.rows)
+        return RowFactor(self._with_pending(R), older.column_sums + self.column_sums, older.rows + self.rows)
 
     def factor(self) -> RowFactor:
+        """The triangle of the segment's rows (the pending ones folded: a merge needs a triangle)."""
         self.flush()
         return RowFactor(self.R, self.column_sums.copy(), self.rows)
+
+    def stacked(self) -> RowFactor:
+        """The factor of the segment's rows, the rows still pending stacked on top of its triangle."""
+        return RowFactor(self._with_pending(self.R), self.column_sums.copy(), self.rows)
+
+    def _with_pending(self, R: np.ndarray) -> np.ndarray:
+        # (on top: the solve's Householder vectors then stay p + 1 long in the columns where R G keeps
+        # R's triangle -- LAPACK's dlarf skips a vector's trailing zeros --, not 2L + 1 - j)
+        if not self._waiting:
+            return R
+        stacked = np.empty((self._waiting + R.shape[0], R.shape[1]), order="F")  # (R is: a plain copy)
+        stacked[: self._waiting] = self._pending[: self._waiting]
+        stacked[self._waiting :] = R
+        return stacked
 
 
 class RowFactors:
@@ -174,6 +212,7 @@ class RowFactors:
         self.total = 0                           # rows committed so far (the next row's absolute index)
         self._segments: list[_Segment] = []
         self._merged: dict[tuple[int, int], RowFactor] = {}  # rows [start, open segment's first) merged
+        self._flush_at = -1  # the row count at which the pending rows are folded ahead of a decision
         check_row_storage(self.span + 1, self.columns)
         self._raw = np.zeros((self.span + 1, self.columns))  # the newest raw rows (ring, absolute index % size)
 
@@ -181,7 +220,7 @@ class RowFactors:
         """Commit one raw row of anchoring group ``group`` (a new group starts a segment)."""
         if not self._segments or self._segments[-1].group != group:
             if self._segments:
-                self._segments[-1].flush()
+                self._segments[-1].close()
             self._segments.append(_Segment(self.columns, self.total, group, self.block))
             oldest = self.total + 1 - self.span
             while self._segments and self._segments[0].end <= oldest:
@@ -190,6 +229,8 @@ class RowFactors:
         self._segments[-1].add(row, self.anchored)
         self._raw[self.total % self._raw.shape[0]] = row
         self.total += 1
+        if self.total == self._flush_at:  # one row before a decision: fold the rest of the block now,
+            self._segments[-1].flush_unless_full_with_one_more()  # unless the decision's row completes it
 
     def restart(self, kept_rows: np.ndarray, kept_groups: np.ndarray) -> None:
         """The learner forgot every row but ``kept_rows`` (oldest first): they start the segments."""
@@ -207,7 +248,7 @@ class RowFactors:
             return None
         open_segment = self._segments[-1]
         if start >= open_segment.first:
-            return open_segment.factor() if start == open_segment.first else self._tail(start, self.total)
+            return open_segment.stacked() if start == open_segment.first else self._tail(start, self.total)
         followed = open_segment.followed(start)
         return followed if followed is not None else merge(self._before_open(start), open_segment.factor())
 
@@ -232,10 +273,13 @@ class RowFactors:
 
     def prepare_window_end(self, reads: set[int], window_rows: int, available: int) -> None:
         """At the first row of a window of ``window_rows`` rows: prepare the merges a decision at its end
-        reading the newest ``rows`` (each of ``reads``) will need; ``available``: rows committed now."""
+        reading the newest ``rows`` (each of ``reads``) will need; ``available``: rows committed now.
+        The rows still pending one row before the window's end are folded then, so that the decision
+        reads its triangles with one row stacked on them (module docstring)."""
         end = self.total - 1 + window_rows
         for rows in reads:
             self.prepare(max(end - rows, self.total - available))
+        self._flush_at = end - 1
 
     def _before_open(self, start: int) -> RowFactor:
         """Rows ``[start, open segment's first)`` merged (cached: they do not change any more)."""
