@@ -136,3 +136,16 @@ def test_a_fit_the_upper_end_accepts_computes_no_lower_bound_nor_singular_values
     assert fit.high >= exact * (1 - 1e-9)
     assert fit.low <= exact * (1 + 1e-9) and calls == [(78, 78), (78, 78)]
     np.testing.assert_allclose(fit.cond, exact, rtol=1e-9)
+
+
+@pytest.mark.parametrize("cond", [1e2, 1e7])
+def test_a_column_order_changes_the_rounding_only(cond):
+    # solve(order=p) factors the columns in the order p and returns the solution in the system's own
+    # order: the same solution (to rounding), rank and condition number as without it
+    A, b = _system(157, 78, cond, seed=1)
+    order = np.random.default_rng(2).permutation(78)
+    W, c, r = least_squares(A, b)
+    fit = solve(A, b, order=order)
+    np.testing.assert_allclose(fit.W, W, rtol=1e-12 * cond, atol=1e-12 * cond * np.abs(W).max())
+    assert fit.rank == r
+    np.testing.assert_allclose(fit.cond, c, rtol=1e-9)

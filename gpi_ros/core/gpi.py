@@ -271,6 +271,7 @@ class _System(NamedTuple):
     Psi: np.ndarray
     total: float | None = None
     rows: int | None = None
+    order: np.ndarray | None = None  # the column order of its QR (least_squares.solve)
 
 
 def _dd_general(S: RowBuffer, idx: slice, E: np.ndarray) -> np.ndarray:
@@ -381,6 +382,11 @@ class GpiLearner(WindowedLearner):
         if self._linear:
             self._vech, self._vech_units = vech_units(n)  # I_xx = Σ_k vech(I_xx)_k U_k
             self._vech_index = np.arange(L)
+            # the columns of R G_Φ(E) that do not depend on E (M's zero columns: features whose gradient
+            # the input does not move) are R's own, triangular: the QR factors them first (solve's order)
+            moved = np.any(self._Dm2 != 0.0, axis=0)
+            self._triangle_first = (np.r_[np.flatnonzero(~moved), np.flatnonzero(moved)]
+                                    if 0 < np.count_nonzero(moved) < L else None)
         self._prev_D: np.ndarray | None = None  # D(x_prev), cached between batches
         self._last_fit: Solution | None = None  # the first fit of the last sweep sequence (its cond is reported)
         self._own_rows_of: np.ndarray | None = None  # weights the stored phi_own/psi_own rows are for
@@ -535,7 +541,7 @@ class GpiLearner(WindowedLearner):
         Phi = R[:, :L] + (self._Dm2.T @ (0.5 * RZ).T).T  # (Fortran order, as R and the solve's QR)
         Psi = R[:, 2 * L] + RZ @ ME
         total = float(factor.column_sums[2 * L] + (factor.column_sums[L : 2 * L] @ Z) @ ME)  # Σ_l Ψ̂_l
-        return _System(Phi, Psi, total, factor.rows)
+        return _System(Phi, Psi, total, factor.rows, self._triangle_first)
 
     def _fold_row(self, row: int) -> None:
         """Commit a row to the R factors (robust mode, linear case); at a window's first sub-interval end,
@@ -799,7 +805,7 @@ class GpiLearner(WindowedLearner):
             return self.weights, None, "non-finite data"
         if total < c.min_window_cost:
             return self.weights, None, f"window cost {total:.3g} < min_window_cost = {c.min_window_cost:g}"
-        fit = solve(Phi, Psi, rows=system.rows)
+        fit = solve(Phi, Psi, rows=system.rows, order=system.order)
         W = fit.W
         if fit.rank < self.L or fit.cond_over(c.cond_max):
             return W, fit, f"{describe_cond('cond(Phi)', fit)} > cond_max = {c.cond_max:g}{_NOT_EXCITED}"

@@ -147,14 +147,25 @@ def _upper_triangle(M: np.ndarray) -> np.ndarray:
 _TRIANGLE_MASKS: dict[int, np.ndarray] = {}
 
 
-def solve(Phi: np.ndarray, Psi: np.ndarray, rows: int | None = None, bracket: bool = True) -> Solution:
+def solve(Phi: np.ndarray, Psi: np.ndarray, rows: int | None = None, bracket: bool = True,
+          order: np.ndarray | None = None) -> Solution:
     """:func:`least_squares` with ``cond(Φ̂)`` bracketed and computed only on demand (module docstring).
 
     The same solution and rank as :func:`least_squares` (which is this with ``bracket`` False: the
-    singular values at once); raises as it does.
+    singular values at once); raises as it does. ``order``: a permutation of the columns in which the
+    QR factors them (the solution comes back in ``Φ̂``'s own order; singular values, rank and cond do
+    not depend on it, the rounding does): a system whose first columns in that order are already
+    triangular -- GPI's factored rows, where most columns are those of the R factor -- is factored at
+    about half the cost, LAPACK's Householder steps skipping their vectors' trailing zeros.
     """
     given, L = Phi.shape
     rows = given if rows is None else max(int(rows), given)
+    if order is not None and given >= L > 0:
+        fit = solve(Phi[:, order], Psi, rows, bracket)
+        W = np.empty_like(fit.W)
+        W[order] = fit.W
+        fit.W = W
+        return fit
     if given >= L > 0:
         augmented = np.empty((given, L + 1), order="F")
         augmented[:, :L] = Phi
