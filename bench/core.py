@@ -302,6 +302,9 @@ def bench_suite_update(calls: int) -> list[Row]:
     rng = np.random.default_rng(0)
     for name in ("gpi", "offpolicy"):
         capture = capture_first_decision(scenario, name, kinds=("update",), same_sweeps=False)
+        # an untimed pass first: right after the capture's simulation the same calls ran up to 1.4 x slower
+        # (measured: 2.95 ms against 2.17 ms for its slower comparison row timed after it)
+        time_decide(capture, calls, check=False)
         times, sweeps = time_decide(capture, calls, check=False)
         learner = capture.at_decide
         unknowns = learner.L + (learner.m * learner.n_states if name == "offpolicy" else 0)
