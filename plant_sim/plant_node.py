@@ -32,7 +32,7 @@ import resource
 import sys
 import threading
 import time
-from typing import Callable
+from typing import Callable, Iterable
 
 import numpy as np
 import rclpy
@@ -553,7 +553,12 @@ class PlantSimNode(Node):
         previous = self.sim.select(request.name, time.time())
         response.ok, response.previous = True, previous
         response.message = f"selected {request.name or '(none)'} from the next period (was {previous or '(none)'})"
-        self.get_logger().info(response.message)
+        note = unheard_selection_note(request.name, self.known, self.sim.sources(), self.sim.failsafe_timeout)
+        if note:
+            response.message += f"; {note}"
+            self.get_logger().warning(response.message)
+        else:
+            self.get_logger().info(response.message)
         # lockstep: the new controller may already have answered the current sample
         if self.mode == "lockstep" and self._started and self.sim.awaited_command() is not None:
             self._step()
@@ -568,6 +573,21 @@ class PlantSimNode(Node):
                     return rejected(f"lockstep_timeout: expected a positive number of seconds, got {p.value!r}")
                 self.timeout = p.value
         return accepted()
+
+
+def unheard_selection_note(name: str, configured: set[str], sources: Iterable[str], failsafe_timeout: float) -> str:
+    """The warning a ``select_controller`` reply carries when it selects a controller no command has
+    come from yet and no ``controllers`` list vouches for it (a typo is accepted, then the plant
+    falls back to its damping law): '' when there is nothing to say."""
+    heard = set(sources)
+    if not name or name in heard or name in configured:
+        return ""
+    fallback = (f"the fail-safe damping law takes over {failsafe_timeout:g} s after the switch unless a command "
+                "from it comes" if failsafe_timeout > 0 else "the plant holds its last force until one comes "
+                "(failsafe.timeout = 0: no fail-safe)")
+    return (f"warning: no command from {name!r} has arrived yet (commands so far from: "
+            f"{', '.join(sorted(heard)) or 'none'}), and the parameter 'controllers' is not set to vouch for it: "
+            f"{fallback}")
 
 
 def run_plants(executor, plants: list[PlantSimNode], running: Callable[[], bool] = rclpy.ok) -> None:
