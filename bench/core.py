@@ -27,8 +27,9 @@ Every measurement uses the scenarios of ``config/paper.yaml`` and
    ``offpolicy`` with ``n = 2(L + mn)`` (its default 30 policy iterations at most),
    ``adaptive_lqr`` (both models), all with their other defaults. The first update of each
    run (the first refusal if there is none in three windows) is timed (``--scale-calls``
-   fresh copies); its kind and the per-sample ``observe() + act()`` median over the first
-   second are listed too. A refused gpi/offpolicy window costs one fit (rows, least squares,
+   fresh copies, after an untimed pass of as many: the same calls timed right after the
+   capture's simulation ran up to 1.4 x slower); its kind and the per-sample ``observe() + act()``
+   median over the first second are listed too. A refused gpi/offpolicy window costs one fit (rows, least squares,
    checks: the refusal comes after the solve), an update ``sweeps`` (gpi) or ``iterations``
    (offpolicy) fits; the adaptive LQR's decision does not grow with the rows (RLS
    statistics), an update is one CARE. Target: one update at n = 12 (L = 78) within 2 ms.
@@ -275,6 +276,7 @@ def bench_scale(calls: int) -> list[Row]:
         L = n * (n + 1) // 2
         for name in scenario.names():
             capture = capture_first_decision(scenario, name, kinds=("update", "rejected"), same_sweeps=False)
+            time_decide(capture, calls, check=False)  # untimed, as in item 5 (right after the simulation: slower)
             times, sweeps = time_decide(capture, calls, check=False)
             per_sample = replay_control_path(scenario, name, seconds=1.0)
             label = f"{capture.kind}" + (f", {sweeps} sweeps/iterations" if sweeps > 1 else "")
