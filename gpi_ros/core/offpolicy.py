@@ -35,7 +35,7 @@ from .basis import QuadraticBasis
 from .detection import ChangeDetector
 from .errors import ConfigError
 from .events import REJECTED, RESTART, UPDATE, LearnerEvent
-from .gpi import SUBINTERVAL
+from .gpi import SUBINTERVAL, max_eigenvalue
 from .least_squares import describe_cond, solve
 from .probing import ProbingConfig, probing_config
 from .row_factor import RowFactor, RowFactors, vech_units
@@ -423,8 +423,8 @@ class OffPolicyLearner(WindowedLearner):
                 break
             if accepted is not None:  # Kleinman: P_{i+1} <= P_i on the data of one plant
                 P_prev = self.basis.to_matrix(accepted[1][: self.L])
-                rise = float(np.max(np.linalg.eigvalsh(P - P_prev)))
-                if rise > self.config.monotone_tol * float(np.max(np.linalg.eigvalsh(P_prev))):
+                rise = max_eigenvalue(P - P_prev)
+                if rise > self.config.monotone_tol * max_eigenvalue(P_prev):
                     # rows of several plants (a drift, a change the detector has not seen yet) or noise:
                     # no gain from this fit, not even the iterations before
                     return None, (f"{_IMPLAUSIBLE} value rose by {rise:.3g} between policy iterations: not policy "
