@@ -145,6 +145,7 @@ class _Segment:
         self.flush()
 
     def flush_unless_full_with_one_more(self) -> None:
+        """Fold the pending rows now unless one more row fills the block (it then folds them itself)."""
         if self._waiting + 1 < self.block:
             self.flush()
 
