@@ -15,7 +15,7 @@ from gpi_ros.core.gpi import GpiLearner
 from gpi_ros.core.least_squares import least_squares
 from gpi_ros.core.offpolicy import OffPolicyLearner
 from gpi_ros.core.basis import QuadraticBasis
-from gpi_ros.core.row_factor import RowFactors, vech_units
+from gpi_ros.core.row_factor import RowFactors, unit_products, vech_units
 from gpi_ros.core.runner import run_scenario
 from gpi_ros.core.scenario import load_scenario
 from gpi_ros.core.windowing import cumulative_by_group
@@ -85,6 +85,8 @@ def test_vech_units_rebuild_the_symmetric_matrix_in_the_quadratic_basis_order():
     assert np.allclose(np.tensordot(S[i, j], U, axes=1), S)
     basis = QuadraticBasis(n)
     assert np.array_equal(i, basis.rows) and np.array_equal(j, basis.cols)
+    M = rng.standard_normal((n, 2))
+    assert np.array_equal(unit_products((i, j), M), U @ M)  # the products without the unit matrices
 
 
 def test_prepared_merge_is_the_same_factor_and_cached():

@@ -92,7 +92,7 @@ from .errors import ConfigError
 from .events import HALT, REJECTED, RESTART, UPDATE, LearnerEvent
 from .least_squares import Solution, describe_cond, least_squares, solve
 from .probing import ProbingConfig, probing_config
-from .row_factor import RowFactor, RowFactors, vech_units
+from .row_factor import RowFactor, RowFactors, unit_products, vech_units
 from .validation import as_matrix, as_vector, check_pd, check_psd, choice, integer, positive
 from .detection import ChangeDetector
 from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
@@ -389,8 +389,7 @@ class GpiLearner(WindowedLearner):
         self._factors = (RowFactors(2 * L + 1, span=self._learn_rows, anchored=self.config.anchored)
                          if self._linear and self.config.mode == "robust" else None)
         if self._linear:
-            self._vech, self._vech_units = vech_units(n)  # I_xx = Σ_k vech(I_xx)_k U_k
-            self._vech_index = np.arange(L)
+            self._vech = vech_units(n)[0]  # I_xx = Σ_k vech(I_xx)_k U_k, the units' (i_k, j_k)
             # the columns of R G_Φ(E) that do not depend on E (M's zero columns: features whose gradient
             # the input does not move) are R's own, triangular: the QR factors them first (solve's order)
             moved = np.any(self._Dm2 != 0.0, axis=0)
@@ -539,11 +538,7 @@ class GpiLearner(WindowedLearner):
         ``2 (2L + 1) L nm`` multiplications instead of ``(2L + 1) L²`` (a third at n = 12, m = 1)."""
         L = self.L
         VR = np.einsum("klm,l->km", self._D3, E) @ self._Rinv  # (n, m)
-        i, j = self._vech
-        Z = np.zeros((L,) + VR.shape)                            # U_k VR: rows i, j of it are VR[j], VR[i]
-        Z[self._vech_index, j] = VR[i]
-        Z[self._vech_index, i] = VR[j]
-        Z = Z.reshape(L, -1)
+        Z = unit_products(self._vech, VR).reshape(L, -1)       # vec(U_k VR)
         R = factor.R
         RZ = R[:, L : 2 * L] @ Z                                 # (rows, nm)
         ME = 0.25 * (self._Dm2 @ E)                              # ¼ C E = Z ME

@@ -70,7 +70,7 @@ class Solution:
                  inverse: np.ndarray | None = None, high: float = math.inf) -> None:
         self.W, self.rank, self._R, self._inverse, self._cond = W, rank, R, inverse, cond
         self.high = cond if cond is not None else high
-        self._low = cond if cond is not None else (None if inverse is not None and math.isfinite(high) else 0.0)
+        self._low = cond if cond is not None else (None if inverse is not None else 0.0)  # (None: on first use)
 
     @property
     def low(self) -> float:

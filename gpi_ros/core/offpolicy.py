@@ -38,7 +38,7 @@ from .events import REJECTED, RESTART, UPDATE, LearnerEvent
 from .gpi import SUBINTERVAL, max_eigenvalue
 from .least_squares import describe_cond, solve
 from .probing import ProbingConfig, probing_config
-from .row_factor import RowFactor, RowFactors, vech_units
+from .row_factor import RowFactor, RowFactors, unit_products, vech_units
 from .validation import as_matrix, check_pd, check_psd, integer, positive
 from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
 
@@ -171,8 +171,7 @@ class OffPolicyLearner(WindowedLearner):
         # the fits' equations from the R factors of the policy-free rows [φ(x_l) - φ(x_{l+1}), vec I_ux, vech I_xx]
         # (row_factor module): 2L + mn rows per solve instead of every row the fit reads
         self._factors = RowFactors(2 * self.L + m * n, span=self._learn_rows, anchored=True)
-        self._vech, self._vech_units = vech_units(n)              # I_xx = Σ_k vech(I_xx)_k U_k
-        self._vech_index = np.arange(self._vech[0].size)
+        self._vech = vech_units(n)[0]                             # I_xx = Σ_k vech(I_xx)_k U_k, the units' (i_k, j_k)
         # coupling 2 vec(R I_ux) = vec(I_ux) G_ux (row-major vec of m x n)
         self._G_ux = np.stack([2.0 * (self.R @ E.reshape(m, n)).ravel() for E in np.eye(m * n)])
         self.iteration = 0
@@ -253,10 +252,7 @@ class OffPolicyLearner(WindowedLearner):
         L, mn = self.L, self.m * self.n_states
         i, j = self._vech  # the unit U_k has its ones at (i_k, j_k) and (j_k, i_k)
         RK = self.R @ K
-        G_xx = np.zeros((L, self.m, self.n_states))  # R K U_k: columns j_k, i_k of it are R K's columns i_k, j_k
-        G_xx[self._vech_index, :, j] = RK[:, i].T
-        G_xx[self._vech_index, :, i] = RK[:, j].T
-        G_xx = 2.0 * G_xx.reshape(L, mn)
+        G_xx = 2.0 * unit_products(self._vech, RK.T).transpose(0, 2, 1).reshape(L, mn)  # R K U_k = (U_k (RK)')'
         S = self.Q + K.T @ RK
         w = np.where(i == j, S[i, j], S[i, j] + S[j, i])  # ⟨S, U_k⟩
         R = factor.R

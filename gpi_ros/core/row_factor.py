@@ -82,6 +82,18 @@ def vech_units(n: int) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
     return (i, j), U
 
 
+def unit_products(vech: tuple[np.ndarray, np.ndarray], M: np.ndarray) -> np.ndarray:
+    """``U_k M`` for every unit matrix of :func:`vech_units` (``n(n+1)/2 x n x k`` for ``M`` of ``n x k``)
+    without the units: rows ``i_k`` and ``j_k`` of ``U_k M`` are rows ``j_k`` and ``i_k`` of ``M``, the
+    others zero (the same numbers as the products, which add only zeros)."""
+    i, j = vech
+    k = np.arange(i.size)
+    products = np.zeros((i.size,) + M.shape)
+    products[k, j] = M[i]
+    products[k, i] = M[j]
+    return products
+
+
 @dataclass
 class RowFactor:
     """``R`` with ``R'R = Y'Y`` of a row set, with ``1'Y`` (the sums of its rows) and its row count.
