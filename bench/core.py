@@ -45,9 +45,10 @@ Every measurement uses the scenarios of ``config/paper.yaml`` and
    fits were at commit b81a74a (cond(Phi) from the singular values at every solve, the prepared rows
    merged with the open window at the decision), the same update folding the rows still pending when it
    reads them (the row factors at commit 1289bf1: since then they are stacked on the triangles, see
-   gpi_ros/core/row_factor.py), the compressed solve's floor, and the sub-interval
+   gpi_ros/core/row_factor.py), the compressed solve's floor, the sub-interval
    ends of the window before the update (where the factors are folded and merged, and the early fits
-   run).
+   run while there is no estimate), and the sample that opened that window (the previous window's end:
+   in the 6-mass chain's runs an early fit, itself an update, so it has the update's target).
 
 Nothing here is a test: the script only prints numbers and PASS/FAIL against the
 targets; its exit code is 0 whatever the numbers are.
@@ -335,11 +336,24 @@ def bench_suite_update(calls: int) -> list[Row]:
                         config="chain6_two_damages: n = 12, L = 78", controller=name,
                         median=statistics.median(folded), min=min(folded), mean=statistics.fmean(folded),
                         p99=float(np.percentile(folded, 99)), max=max(folded), n=len(folded)))
-        closes = time_window_closes(capture, scenario, name)
-        rows.append(Row(group="suite update", what="the sub-interval ends of that window before it (early fits, "
-                        "R-factor folds and merges)", config="chain6_two_damages: n = 12, L = 78", controller=name,
+        opening, merging, kind, closes = time_window_closes(capture, scenario, name, calls)
+        rows.append(Row(group="suite update", what="the sub-interval ends of that window before it (R-factor "
+                        "folds and prepared merges; early fits only while there is no estimate)",
+                        config="chain6_two_damages: n = 12, L = 78", controller=name,
                         median=statistics.median(closes), min=min(closes), mean=statistics.fmean(closes),
                         p99=float(np.percentile(closes, 99)), max=max(closes), n=len(closes)))
+        rows.append(Row(group="suite update", what=f"the sample that opened that window (the window before it "
+                        f"ended: {kind}{'; an update' if kind == 'early fit' else ''})",
+                        config="chain6_two_damages: n = 12, L = 78", controller=name,
+                        median=statistics.median(opening), min=min(opening), mean=statistics.fmean(opening),
+                        p99=float(np.percentile(opening, 99)), max=max(opening), n=len(opening),
+                        target=SCALE_TARGET_S if kind in ("early fit", "update") else None))
+        if merging:
+            rows.append(Row(group="suite update", what="the same sample without the row factor prepared for the "
+                            "early fits' reads (merged at the read, as at commit 07184d1)",
+                            config="chain6_two_damages: n = 12, L = 78", controller=name,
+                            median=statistics.median(merging), min=min(merging), mean=statistics.fmean(merging),
+                            p99=float(np.percentile(merging, 99)), max=max(merging), n=len(merging)))
         # one solve of the compressed system (2L + 1 or 2L + mn rows, gpi_ros.core.row_factor): what each
         # sweep or iteration costs at least, with cond(Phi) from the singular values
         columns = learner._factors.columns
@@ -510,23 +524,48 @@ def fits_as_at_b81a74a() -> Iterator[None]:
         gpi_module.solve, offpolicy_module.solve, RowFactors.prepare = saved
 
 
-def time_window_closes(capture: Capture, scenario: Scenario, name: str) -> list[float]:
-    """Time every ``observe`` that closes a sub-interval in the window that the captured decision ends
-    (not the deciding sample): where the learners' early fits, R-factor folds and prepared merges run.
-    The learner is fed up to that window's start in batches, then one sample at a time."""
+def time_window_closes(capture: Capture, scenario: Scenario, name: str, calls: int
+                       ) -> tuple[list[float], list[float], str, list[float]]:
+    """Time the ``observe`` calls around the window that the captured decision ends (not the deciding
+    sample): ``(opening, merging, kind, closes)``: the sample that closes the window before it, which
+    opened this one, timed on ``calls`` fresh copies (after an untimed round), with the kind of its
+    decision (an early fit, a window-end update, a refusal; "no event"); the same on copies without the
+    row factor prepared for the early fits' reads (``merging``, interleaved; empty when that start is
+    the window-end decision's too, or not prepared); and every ``observe`` of the window that closes a
+    sub-interval (where the learners' early fits, R-factor folds and prepared merges run). The learner
+    is fed up to that window's start in batches, then one sample at a time."""
     learner = build_controller(scenario.controller(name), scenario)
     traj = capture.trajectory
-    k0 = max(capture.k - int(round(learner.T * scenario.rate_hz)) - 1, 0)
+    k0 = max(capture.k - int(round(learner.T * scenario.rate_hz)), 0)  # (its sample closes the window before)
     _feed(learner, scenario, traj, 0, k0)
+    opening, merging = [], []
+    factors = getattr(learner, "_factors", None)
+    rows_since_restart = learner._stats.count if hasattr(learner, "_stats") else learner._rows.count
+    eager_start = None if factors is None else factors.total - rows_since_restart
+    followers = {} if factors is None or not factors._segments else factors._segments[-1].followers
+    # the early fits' own prepared start (RowFactors.prepare_window_end(eager=True)), when the window-end
+    # reads start elsewhere: the same call on copies without it, interleaved, merges at the read instead
+    compare = eager_start in followers and len(followers) > 1
+    for i in range(calls + 1):
+        for without in ((False, True) if compare else (False,)):
+            fresh = copy.deepcopy(learner)
+            if without:
+                fresh._factors._segments[-1].followers.pop(eager_start)
+            start = time.perf_counter()
+            fresh.observe(traj.t[k0], traj.x[k0], traj.u[k0])
+            if i:
+                (merging if without else opening).append(time.perf_counter() - start)
+    events = learner.observe(traj.t[k0], traj.x[k0], traj.u[k0])
+    kind = ", ".join(("early fit" if "early fit" in e.reason else e.kind) for e in events) or "no event"
     times = []
-    for k in range(k0, capture.k):
+    for k in range(k0 + 1, capture.k):
         closed = learner.subintervals_closed
         start = time.perf_counter()
         learner.observe(traj.t[k], traj.x[k], traj.u[k])
         elapsed = time.perf_counter() - start
         if learner.subintervals_closed != closed:
             times.append(elapsed)
-    return times
+    return opening, merging, kind, times
 
 
 def time_decide(capture: Capture, calls: int, check: bool = True) -> tuple[list[float], int]:

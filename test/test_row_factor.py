@@ -175,6 +175,40 @@ def test_a_prepared_window_end_reads_its_triangles_with_one_row_stacked(window):
     _check(both, rows, groups, block=2)
 
 
+@pytest.mark.parametrize("since", [12, 15])
+def test_an_eager_window_end_also_prepares_the_rows_since_the_restart(monkeypatch, since):
+    # a learner without an estimate fits at every sub-interval end on every row since its (re)start
+    # (up to its largest read, 20 rows here): the window-end decision would read the newest 20, which
+    # start later than the rows since the restart (the last `since` rows of a 16-row window, then a
+    # window of 10). With eager=True the window's first row prepares that start too, and each such read
+    # in the window is the triangle of its rows without a merge; without it every read merges
+    rng = np.random.default_rng(8)
+    rows, groups = _stream(rng, [16, 10], 6)
+    first = 16 - since
+    import gpi_ros.core.row_factor as module
+    merge = module.merge
+    for eager in (True, False):
+        factors = RowFactors(6, span=40, anchored=True, block=4)
+        factors.restart(rows[first:16], groups[first:16])
+        factors.append(rows[16], int(groups[16]))
+        start = factors.total - (since + 1)
+        factors.prepare_window_end({10, 20}, 10, since + 1, eager=eager)
+        assert (start in factors._segments[-1].followers) == eager
+        merges = []
+        monkeypatch.setattr(module, "merge", lambda *a: merges.append(a) or merge(*a))
+        for k in range(17, 26):
+            factors.append(rows[k], int(groups[k]))
+            _check(factors.of_newest(k + 1 - first), rows[first : k + 1], groups[first : k + 1], block=4)
+        assert (merges == []) == eager, merges
+        monkeypatch.setattr(module, "merge", merge)
+    # as many rows since the restart as the largest read: nothing more to prepare
+    factors = RowFactors(6, span=40, anchored=True, block=4)
+    for row, group in zip(rows[:17], groups[:17]):
+        factors.append(row, int(group))
+    factors.prepare_window_end({10, 17}, 10, 17, eager=True)
+    assert list(factors._segments[-1].followers) == [factors.total - 1 + 10 - 17]
+
+
 def test_restart_keeps_the_kept_rows_anchored_from_their_first():
     # a restart keeps the newest rows of a window (those that revealed the change): their factor is
     # anchored from the first kept row, as the learner's rows read from there are

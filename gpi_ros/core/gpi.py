@@ -556,7 +556,8 @@ class GpiLearner(WindowedLearner):
             return
         F.append(self._policy_free_row(row), int(self._stats.window[row]))
         if self._closed == 1:
-            F.prepare_window_end({self._fit_rows, self._learn_rows}, self.n_sub, self._stats.count)
+            F.prepare_window_end({self._fit_rows, self._learn_rows}, self.n_sub, self._stats.count,
+                                 eager=self.config.eager and self._value_of is None)
 
     def _row(self, row: int, E: np.ndarray) -> tuple[np.ndarray, float]:
         """``(Φ̂_l(E), Ψ̂_l(E))`` of one committed row (module docstring)."""

@@ -284,14 +284,24 @@ class RowFactors:
                     folded = folded.cumsum(axis=0)
                 open_segment.follow(start, self._before_open(start), folded)
 
-    def prepare_window_end(self, reads: set[int], window_rows: int, available: int) -> None:
+    def prepare_window_end(self, reads: set[int], window_rows: int, available: int, eager: bool = False) -> None:
         """At the first row of a window of ``window_rows`` rows: prepare the merges a decision at its end
-        reading the newest ``rows`` (each of ``reads``) will need; ``available``: rows committed now.
-        The rows still pending one row before the window's end are folded then, so that the decision
-        reads its triangles with one row stacked on them (module docstring)."""
+        reading the newest ``rows`` (each of ``reads``) will need; ``available``: rows committed now (the
+        rows since the learner's (re)start). The rows still pending one row before the window's end are
+        folded then, so that the decision reads its triangles with one row stacked on them (module
+        docstring). ``eager``: the learner also fits at each of the window's sub-interval ends on every
+        row since its (re)start (its early fits, while there are no more of them than the largest read):
+        their first row is prepared too, so that those fits merge nothing either. GPI passes it: its
+        early fit on the 6-mass chain (n = 12, 9 sweeps on 923 rows) 1.66-1.71 ms against 1.91-1.95 ms
+        merging at the read (medians of 40 interleaved calls on copies of one learner, with and without
+        that follower). The off-policy learner does not: reading a prepared triangle with the pending
+        rows stacked on it did not beat merging at the read there (1.88 against 1.83-1.84 ms; its first
+        ``L`` columns are the triangle's own and each stacked row lengthens their Householder vectors)."""
         end = self.total - 1 + window_rows
         for rows in reads:
             self.prepare(max(end - rows, self.total - available))
+        if eager and available < max(reads):
+            self.prepare(self.total - available)
         self._flush_at = end - 1
 
     def _before_open(self, start: int) -> RowFactor:
