@@ -192,6 +192,21 @@ def test_model_free_learner_defaults_learn_each_phase(name, controller, request)
         check_every_applied_gain_stabilizes(load(name) if full else fast(load(name), controller), traj)
 
 
+@pytest.mark.parametrize("controller", ["gpi", "offpolicy"])
+def test_model_free_defaults_find_the_duffing_chains_local_gain_in_the_files_phases(controller):
+    # what the defaults do reach on the Duffing chain (issue 12 goal 2, all but one of its parts): with
+    # the file's 120 s phases the state decays to where the linearization holds, and each phase ends
+    # stable within 1 % of K* of the linearization, the damage detected within 1 s. Not reached (the
+    # strict xfail above, docs/suite.md): no restart in the first phase (its early fits, on data where
+    # the cubic spring matters, do not hold for long)
+    summary, _ = _run_fast("duffing", controller, full_length=True)
+    c = summary["controllers"][controller]
+    assert [p["start"] for p in summary["phases"]] == [0.0, 120.0]
+    for i, (err, stable) in enumerate(zip(c["gain_error"], c["stable"])):
+        assert stable and err <= 0.01, f"phase {i}: gain error {err:.3g}, stable {stable}"
+    assert c["detection_delay_s"][0] is not None and c["detection_delay_s"][0] <= 1.0
+
+
 def check_every_applied_gain_stabilizes(data: dict, traj) -> None:
     """Every gain a learner applied (its updates) stabilizes the true plant of that moment (the model
     built here from the physics): a learner must never apply a gain its data call destabilizing."""
