@@ -291,11 +291,10 @@ class RowFactors:
         folded then, so that the decision reads its triangles with one row stacked on them (module
         docstring). ``eager``: the learner also fits at each of the window's sub-interval ends on every
         row since its (re)start (its early fits, while there are no more of them than the largest read):
-        their first row is prepared too, so that those fits merge nothing either. GPI passes it: its
-        early fit on the 6-mass chain (n = 12, 9 sweeps on 923 rows) 1.66-1.71 ms against 1.91-1.95 ms
-        merging at the read (medians of 40 interleaved calls on copies of one learner, with and without
-        that follower). The off-policy learner does not: reading a prepared triangle with the pending
-        rows stacked on it did not beat merging at the read there (1.88 against 1.83-1.84 ms; its first
+        their first row is prepared too, so that those fits merge nothing either. GPI passes it (its early
+        fit on the 6-mass chain, 9 sweeps on 923 rows: bench/core.py item 5 times it with and without that
+        prepared start, docs/suite.md). The off-policy learner does not: in a one-off measurement reading a
+        prepared triangle with the pending rows stacked on it did not beat merging at the read (its first
         ``L`` columns are the triangle's own and each stacked row lengthens their Householder vectors)."""
         end = self.total - 1 + window_rows
         for rows in reads:
