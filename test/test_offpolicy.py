@@ -92,6 +92,26 @@ def test_windows_without_probing_are_not_fitted_and_the_learner_says_so_once():
     np.testing.assert_array_equal(learner.policy_gain, K0)
 
 
+def test_a_notice_after_an_unconfirmed_update_says_which_gain_stays():
+    # probing for 3 s after the start, then none: updates while it lasts (converge_tol = 0: no second
+    # update ever confirms one), then windows of u = -Kx, refused; after stall_windows = 3 of them the
+    # notice says it cannot learn and that the gain in force is the last update's, with its time
+    rng = np.random.default_rng(3)
+    A, B, K0 = random_stabilizable(2, 1, rng)
+    learner = OffPolicyLearner(2, 1, np.eye(2), np.eye(1), K0, OffPolicyConfig(
+        T=1.0, n=20, delta2=1e9, converge_tol=0.0, eager=False,
+        probing=ProbingConfig(kind="sines", amplitude=0.3, duration=3.0, components=4, f_min=0.5, f_max=3.0,
+                              when="restart", scale="absolute")))
+    events = run_learner(learner, LinearPlant(A, B), np.array([1.0, -1.0]), 8.0, 1000.0, np.eye(2), np.eye(1))
+    updates = [e.t for e in events if e.kind == "update"]
+    stalled = [e for e in events if e.kind == "stalled"]
+    assert updates and len(stalled) == 1 and stalled[0].t > updates[-1]
+    assert stalled[0].reason.startswith("cannot learn: 3 windows in a row refused")
+    assert f"the gain in force is from the update at {updates[-1]:.6g} s; no two updates in a row" in stalled[0].reason
+    assert "probing (when: restart) is off now" in stalled[0].reason
+    np.testing.assert_array_equal(stalled[0].gain, learner.policy_gain)
+
+
 def test_paper_scenario_after_damage():
     scenario = load_scenario("config/paper.yaml")
     traj = simulate(scenario, build_controller(scenario.controller("offpolicy"), scenario), "offpolicy")

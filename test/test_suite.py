@@ -199,12 +199,19 @@ def test_model_free_defaults_find_the_duffing_chains_local_gain_in_the_files_pha
     # stable within 1 % of K* of the linearization, the damage detected within 1 s. Not reached (the
     # strict xfail above, docs/suite.md): no restart in the first phase (its early fits, on data where
     # the cubic spring matters, do not hold for long)
-    summary, _ = _run_fast("duffing", controller, full_length=True)
+    summary, traj = _run_fast("duffing", controller, full_length=True)
     c = summary["controllers"][controller]
     assert [p["start"] for p in summary["phases"]] == [0.0, 120.0]
     for i, (err, stable) in enumerate(zip(c["gain_error"], c["stable"])):
         assert stable and err <= 0.01, f"phase {i}: gain error {err:.3g}, stable {stable}"
     assert c["detection_delay_s"][0] is not None and c["detection_delay_s"][0] <= 1.0
+    # a "cannot learn" notice after an update of the same episode says whose gain is in force
+    for notice in (e for e in traj.events if e.kind == "stalled"):
+        earlier = [e for e in traj.events if e.t <= notice.t and e.kind in ("update", "restart")]
+        if earlier and earlier[-1].kind == "update":
+            assert f"the gain in force is from the update at {earlier[-1].t:.6g} s" in notice.reason
+        else:
+            assert "the gain in force" not in notice.reason
 
 
 def check_every_applied_gain_stabilizes(data: dict, traj) -> None:

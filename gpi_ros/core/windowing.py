@@ -72,6 +72,7 @@ class WindowedLearner(ABC):
         self.stall_windows = 3
         self.learning = True          # no converged estimate since the last (re)start
         self._last_accepted_gain: np.ndarray | None = None
+        self._last_accepted_t = float("nan")  # time of that update
         self._refused_in_row = 0
         self._stall_said = False
         self._q_rate_max = 0.0        # largest x'Qx rate of the rows since the (re)start
@@ -185,6 +186,7 @@ class WindowedLearner(ABC):
         """A new learning episode (start or restart): probing re-armed, counters cleared."""
         self.learning = True
         self._last_accepted_gain = None
+        self._last_accepted_t = float("nan")
         self._refused_in_row = 0
         self._stall_said = False
         self.stalled_reason = ""
@@ -210,6 +212,7 @@ class WindowedLearner(ABC):
         self.stalled_reason = ""
         previous = self._last_accepted_gain
         self._last_accepted_gain = None if K is None else K  # (the learners never change a gain in place)
+        self._last_accepted_t = float(t)
         if converged or (K is not None and previous is not None and previous.shape == K.shape
                          and _norm(K - previous) <= self.converge_tol * _norm(K)):
             self.learning = False
@@ -257,7 +260,11 @@ class WindowedLearner(ABC):
                          "policy (a plant that changes while it is learned, e.g. a drift; or an initial_gain/W0 that "
                          "does not stabilize it); for a noisy sensor set filter_tau, memory and noise_floor")
         self._stall_said = True
-        self.stalled_reason = (f"cannot learn: {self._refused_in_row} windows in a row refused (last: {problem}); "
+        # an update of this episode that no second one has confirmed: its gain stays, unconfirmed
+        kept = ("" if not np.isfinite(self._last_accepted_t) else
+                f" (the gain in force is from the update at {self._last_accepted_t:.6g} s; no two updates in a row "
+                f"have agreed to converge_tol = {self.converge_tol:g} since the (re)start)")
+        self.stalled_reason = (f"cannot learn: {self._refused_in_row} windows in a row refused (last: {problem}){kept}; "
                                f"{help_text}")
         return LearnerEvent(t=t, iteration=iteration, kind=STALLED, reason=self.stalled_reason,
                             residual=float("nan"), residual_normalized=float("nan"), cond_phi=float("nan"),
