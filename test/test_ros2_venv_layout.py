@@ -67,5 +67,6 @@ def test_a_parameter_file_applies_under_the_name_ros2_run_gives():
     finally:
         os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C in its terminal
         out, _ = proc.communicate(timeout=30)
+        _ros2("daemon", "stop")  # the daemon the first `ros2 param` call spawned (per domain) is ours to stop
     assert proc.returncode == 0, out
     assert "WARN" not in out, out
