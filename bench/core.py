@@ -293,6 +293,10 @@ def bench_scale(calls: int) -> list[Row]:
     return rows
 
 
+#: the config column of the suite-update rows
+CHAIN6 = "chain6_two_damages: n = 12, L = 78"
+
+
 def bench_suite_update(calls: int) -> list[Row]:
     """A real window-end update at n = 12 (L = 78): the first one of the suite's 6-mass chain with its
     `gpi` and `offpolicy` entries (the defaults; 4 windows of rows while the episode is unconfirmed),
@@ -311,49 +315,28 @@ def bench_suite_update(calls: int) -> list[Row]:
         times, sweeps = time_decide(capture, calls, check=False)
         learner = capture.at_decide
         unknowns = learner.L + (learner.m * learner.n_states if name == "offpolicy" else 0)
-        rows.append(Row(group="suite update", what=f"window-end update at t = {capture.t:g} s ({sweeps} "
-                        f"sweeps/iterations, up to {learner._learn_rows} rows)", config="chain6_two_damages: n = 12, "
-                        f"L = 78", controller=name, median=statistics.median(times), min=min(times),
-                        mean=statistics.fmean(times), p99=float(np.percentile(times, 99)), max=max(times),
-                        n=len(times), target=SCALE_TARGET_S))
+        rows.append(_row("suite update", f"window-end update at t = {capture.t:g} s ({sweeps} sweeps/iterations, "
+                         f"up to {learner._learn_rows} rows)", CHAIN6, name, times, target=SCALE_TARGET_S))
         with rows_solved_as_they_are(type(learner)):  # the same decision without the R factors
             plain, _ = time_decide(capture, calls, check=False)
-        rows.append(Row(group="suite update", what="the same update solving every row (R factors off)",
-                        config="chain6_two_damages: n = 12, L = 78", controller=name,
-                        median=statistics.median(plain), min=min(plain), mean=statistics.fmean(plain),
-                        p99=float(np.percentile(plain, 99)), max=max(plain), n=len(plain)))
+        rows.append(_row("suite update", "the same update solving every row (R factors off)", CHAIN6, name, plain))
         with fits_as_at_b81a74a():  # the same decision, cond from the singular values of every solve, merges at it
             before, _ = time_decide(without_followers(capture), calls, check=False)
-        rows.append(Row(group="suite update", what="the same update with cond(Phi) computed at every solve and the "
-                        "prepared rows merged at the decision (as at commit b81a74a)",
-                        config="chain6_two_damages: n = 12, L = 78", controller=name,
-                        median=statistics.median(before), min=min(before), mean=statistics.fmean(before),
-                        p99=float(np.percentile(before, 99)), max=max(before), n=len(before)))
+        rows.append(_row("suite update", "the same update with cond(Phi) computed at every solve and the "
+                         "prepared rows merged at the decision (as at commit b81a74a)", CHAIN6, name, before))
         with pending_rows_folded():  # the same decision, the rows still pending folded when it reads them
             folded, _ = time_decide(capture, calls, check=False)
-        rows.append(Row(group="suite update", what="the same update folding the rows still pending when it "
-                        "reads them (the row factors at commit 1289bf1)",
-                        config="chain6_two_damages: n = 12, L = 78", controller=name,
-                        median=statistics.median(folded), min=min(folded), mean=statistics.fmean(folded),
-                        p99=float(np.percentile(folded, 99)), max=max(folded), n=len(folded)))
+        rows.append(_row("suite update", "the same update folding the rows still pending when it "
+                         "reads them (the row factors at commit 1289bf1)", CHAIN6, name, folded))
         opening, merging, kind, closes = time_window_closes(capture, scenario, name, calls)
-        rows.append(Row(group="suite update", what="the sub-interval ends of that window before it (R-factor "
-                        "folds and prepared merges; early fits only while there is no estimate)",
-                        config="chain6_two_damages: n = 12, L = 78", controller=name,
-                        median=statistics.median(closes), min=min(closes), mean=statistics.fmean(closes),
-                        p99=float(np.percentile(closes, 99)), max=max(closes), n=len(closes)))
-        rows.append(Row(group="suite update", what=f"the sample that opened that window (the window before it "
-                        f"ended: {kind}{'; an update' if kind == 'early fit' else ''})",
-                        config="chain6_two_damages: n = 12, L = 78", controller=name,
-                        median=statistics.median(opening), min=min(opening), mean=statistics.fmean(opening),
-                        p99=float(np.percentile(opening, 99)), max=max(opening), n=len(opening),
-                        target=SCALE_TARGET_S if kind in ("early fit", "update") else None))
+        rows.append(_row("suite update", "the sub-interval ends of that window before it (R-factor folds and "
+                         "prepared merges; early fits only while there is no estimate)", CHAIN6, name, closes))
+        rows.append(_row("suite update", f"the sample that opened that window (the window before it ended: "
+                         f"{kind}{'; an update' if kind == 'early fit' else ''})", CHAIN6, name, opening,
+                         target=SCALE_TARGET_S if kind in ("early fit", "update") else None))
         if merging:
-            rows.append(Row(group="suite update", what="the same sample without the row factor prepared for the "
-                            "early fits' reads (merged at the read, as at commit 07184d1)",
-                            config="chain6_two_damages: n = 12, L = 78", controller=name,
-                            median=statistics.median(merging), min=min(merging), mean=statistics.fmean(merging),
-                            p99=float(np.percentile(merging, 99)), max=max(merging), n=len(merging)))
+            rows.append(_row("suite update", "the same sample without the row factor prepared for the early "
+                             "fits' reads (merged at the read, as at commit 07184d1)", CHAIN6, name, merging))
         # one solve of the compressed system (2L + 1 or 2L + mn rows, gpi_ros.core.row_factor): what each
         # sweep or iteration costs at least, with cond(Phi) from the singular values
         columns = learner._factors.columns
@@ -364,10 +347,8 @@ def bench_suite_update(calls: int) -> list[Row]:
             least_squares(A, b)
             if i:
                 floor.append(time.perf_counter() - start)
-        rows.append(Row(group="suite update", what=f"floor: one least_squares {columns} x {unknowns} (a sweep's "
-                        "compressed system)", config="chain6_two_damages: n = 12, L = 78", controller=name,
-                        median=statistics.median(floor), min=min(floor), mean=statistics.fmean(floor),
-                        p99=float(np.percentile(floor, 99)), max=max(floor), n=len(floor)))
+        rows.append(_row("suite update", f"floor: one least_squares {columns} x {unknowns} (a sweep's "
+                         "compressed system)", CHAIN6, name, floor))
         for shape in ((learner._learn_rows, unknowns), (learner.config.n, unknowns)):
             A, b = rng.standard_normal(shape), rng.standard_normal(shape[0])
             for label, solve in (("numpy.linalg.lstsq", lambda: np.linalg.lstsq(A, b, rcond=None)),
@@ -378,10 +359,7 @@ def bench_suite_update(calls: int) -> list[Row]:
                     solve()
                     if i:
                         floor.append(time.perf_counter() - start)
-                rows.append(Row(group="suite update", what=f"floor: one {label} {shape[0]} x {shape[1]}",
-                                config="chain6_two_damages: n = 12, L = 78", controller=name,
-                                median=statistics.median(floor), min=min(floor), mean=statistics.fmean(floor),
-                                p99=float(np.percentile(floor, 99)), max=max(floor), n=len(floor)))
+                rows.append(_row("suite update", f"floor: one {label} {shape[0]} x {shape[1]}", CHAIN6, name, floor))
     return rows
 
 
@@ -720,9 +698,11 @@ def format_table(rows: list[Row]) -> str:
 
 
 # ------------------------------------------------------------------ helpers
-def _row(group: str, what: str, path: Path, controller: str, times: list[float], target: float | None = None,
+def _row(group: str, what: str, config: Path | str, controller: str, times: list[float], target: float | None = None,
          note: str = "") -> Row:
-    return Row(group=group, what=what, config=path.name, controller=controller, median=statistics.median(times),
+    """A table row of ``times`` (s); ``config``: a scenario file (its name is shown) or the text to show."""
+    return Row(group=group, what=what, config=config.name if isinstance(config, Path) else config,
+               controller=controller, median=statistics.median(times),
                min=min(times), mean=statistics.fmean(times), p99=float(np.percentile(times, 99)), max=max(times),
                n=len(times), target=target, note=note)
 
