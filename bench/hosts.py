@@ -143,8 +143,8 @@ def _part_loss(work: Path, args) -> None:
           "failsafe.timeout 0.25 s)\n")
     print("| learner | loss | frames dropped (from / to ws) | gain error vs K* | updates / restarts | stable | "
           "fail-safe share | missed periods | latency p50 / p99 | every answer p50 / p99 | seq ranges the learner "
-          "never got (after its first; its own count) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "never got (after its first; its own count) | sample 0 answered after (the clock waits) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     runs = [(learner, level, None) for learner in ("gpi", "offpolicy") for level in levels]
     runs.append(("lqr", 10, "default"))
     for learner, level, variant in runs:
@@ -159,7 +159,8 @@ def _part_loss(work: Path, args) -> None:
               f"{err} | {r.updates} / {r.restarts} | {'yes' if r.stable else 'NO'} | {100 * r.failsafe_share:.1f} % | "
               f"{r.missed} of {r.samples} | {r.latency_ms[0]:.2f} / {r.latency_ms[1]:.1f} ms | "
               f"{r.answer_ms[0]:.1f} / {r.answer_ms[1]:.0f} ms | "
-              f"{'-' if r.not_received is None else f'{r.not_received.gaps} (first received: seq {r.not_received.first_seq})'} |",
+              f"{'-' if r.not_received is None else f'{r.not_received.gaps} (first received: seq {r.not_received.first_seq})'} | "
+              f"{'-' if r.start_answer_s is None else f'{1e3 * r.start_answer_s:.0f} ms'} |",
               flush=True)
 
 

@@ -495,6 +495,7 @@ class LossResult:
     dropped_packets: dict[str, int]
     missing_states: int
     not_received: Reception | None      #: what the learner received (its seq gaps: 0 = complete); None for lqr
+    start_answer_s: float | None = None  #: how long sample 0 waited for its answer before the plant's clock started
 
 
 def measure_loss(work: Path, percent: float, learner: str = "gpi", rate_hz: float = 1000.0, duration: float = 15.0,
@@ -527,7 +528,7 @@ def measure_loss(work: Path, percent: float, learner: str = "gpi", rate_hz: floa
                       stable,
                       (1e-3 * lat["p50"], 1e-3 * lat["p99"]), (1e-3 * ans["p50"], 1e-3 * ans["p99"]), dropped,
                       int(states.seq[-1] - states.seq[0] + 1 - len(states.seq)),
-                      None if learner == "lqr" else read_reception(record.log_dir, learner))
+                      None if learner == "lqr" else read_reception(record.log_dir, learner), s.get("start_answer_s"))
 
 
 # ------------------------------------------------------------------------ workstation crash

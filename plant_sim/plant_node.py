@@ -88,6 +88,10 @@ class TimingRecorder:
         self.count = 0
         self.published_by_seq = np.full(capacity, np.nan)  # monotonic publish time of sample seq
         self.answer = np.full(capacity, np.nan)            # first answer to sample seq - publish time
+        #: realtime: seconds sample 0 waited for its answers before the clock started (None: it did not
+        #: wait); that wait is the connection, not a period: sample 0's answer and the first period are
+        #: then left out of the latency and jitter figures and reported as ``start_answer_s``
+        self.start_answer_s: float | None = None
 
     def record(self, publish_time: float, latency: float, seq: int) -> None:
         if self.count < self.publish.shape[0]:
@@ -104,10 +108,13 @@ class TimingRecorder:
 
     def summary(self, dt: float, missed: int, overruns: int, skipped: int = 0) -> dict:
         k = min(self.count, self.publish.shape[0])
-        periods = np.diff(self.publish[:k])
+        first = 0 if self.start_answer_s is None else 1  # the first period that is one (see start_answer_s)
+        periods = np.diff(self.publish[first:k])
         jitter = np.abs(periods - dt) * 1e6
-        lat = self.latency[:k][np.isfinite(self.latency[:k])] * 1e6
-        answers = self.answer[np.isfinite(self.answer)] * 1e6
+        lat = self.latency[2 * first:k]  # after a start wait, step 1's command is sample 0's answer
+        lat = lat[np.isfinite(lat)] * 1e6
+        answers = self.answer[first:]
+        answers = answers[np.isfinite(answers)] * 1e6
         usage = resource.getrusage(resource.RUSAGE_SELF)
         pct = (lambda a, q: float(np.percentile(a, q)) if a.size else float("nan"))
         wall = float(self.publish[k - 1] - self.publish[0]) if k > 1 else float("nan")
@@ -126,7 +133,8 @@ class TimingRecorder:
             # [previous publish, this publish] on the monotonic clock, and the samples answered late
             "missed_windows": [[float(self.publish[i - 1]), float(self.publish[i])]
                                for i in late_steps[:MISSED_SEQS_KEPT]],
-            "late_answer_seqs": [int(i) for i in np.flatnonzero(self.answer > dt)[:MISSED_SEQS_KEPT]],
+            "late_answer_seqs": [int(i) for i in np.flatnonzero(self.answer[first:] > dt)[:MISSED_SEQS_KEPT] + first],
+            "start_answer_s": self.start_answer_s,
         }
         stats["text"] = (f"missed {stats['missed_pct']:.2f} % of the periods, "
                          f"rate {stats['achieved_rate_hz']:.1f} Hz, jitter p99 {stats['jitter_us']['p99']:.0f} us, "
@@ -181,6 +189,11 @@ class PlantSimNode(Node):
                                   "first sample (a launcher that schedules a scenario's events sets their count, "
                                   "so no run starts before its schedule)", read_only=True)
         integer(self.min_events, "min_events", minimum=0)
+        self.start_answer_timeout = positive(declare(
+            self, "start_answer_timeout", 10.0, "realtime: at most this many seconds sample 0 waits for the "
+            "answers of the controllers min_controllers counts before the clock starts (a discovery completed in "
+            "one direction only matches the plant's command reader but delivers no command: the run would start "
+            "on the fail-safe); 0 = start at once", read_only=True), "start_answer_timeout", allow_zero=True)
         self._scheduled_events = 0
         self.known = set(declare(self, "controllers", [""], "controller names select_controller accepts "
                                  "(besides any source that has sent a command); [''] = any", read_only=True)) - {""}
@@ -270,11 +283,29 @@ class PlantSimNode(Node):
         return run
 
     # ------------------------------------------------------------- stepping
-    def _start(self) -> None:
+    def _start(self, announce: bool = True) -> bool:
+        """Publish sample 0; False when the sensor model dropped it. ``announce``: log the run's start now
+        (a realtime plant that first waits for sample 0's answers logs it when its clock starts)."""
         self._started = True
         self.sim.mark_started(time.time())
-        self._publish(self.sim.initial_sample())
-        self.get_logger().info("run started: sample 0 published")  # harnesses time their faults from here
+        published = self._publish(self.sim.initial_sample())
+        if announce:
+            self._announce_start()
+        return published
+
+    def _announce_start(self, detail: str = "") -> None:
+        self.get_logger().info(f"run started: sample 0 published{detail}")  # harnesses time their faults from here
+
+    def _answers_awaited(self) -> int:
+        """How many distinct controllers sample 0 waits for: ``min_controllers``, counted among the configured
+        ``controllers`` when those are named (an extra publisher that never answers, such as a start gate,
+        is not waited for)."""
+        return min(self.min_controllers, len(self.known)) if self.known else self.min_controllers
+
+    def _answered_start(self) -> list[str]:
+        """The controllers that have answered sample 0 (among the configured ones when those are named)."""
+        sources = self.known if self.known else set(self.sim.sources())
+        return sorted(name for name in sources if self.sim.has_answered(name, 0))
 
     def _on_progress(self) -> None:
         msg = Clock()
@@ -639,8 +670,15 @@ def run_plants(executor, plants: list[PlantSimNode], running: Callable[[], bool]
     gc.collect()
     gc.freeze()
     sys.setswitchinterval(SWITCH_INTERVAL)
-    for plant in plants:
-        plant._start()
+    realtime = plants[0].mode == "realtime"
+    published = [plant._start(announce=not realtime) for plant in plants]
+    if realtime:
+        _await_start_answers([p for p, sent in zip(plants, published) if sent], spin_once, running)
+        for plant, sent in zip(plants, published):
+            if not sent:
+                plant._announce_start(" (dropped by the sensor model: the clock starts without its answer)")
+        if not running():
+            return
 
     def done() -> bool:
         return all(p._finished and p.exit_when_done for p in plants)
@@ -674,6 +712,66 @@ def run_plants(executor, plants: list[PlantSimNode], running: Callable[[], bool]
         raise thread.error
     if done():
         linger()
+
+
+def _await_start_answers(plants: list[PlantSimNode], spin_once: Callable[[float], None],
+                         running: Callable[[], bool]) -> None:
+    """Realtime: hold the plants' clock until each one's sample 0 has the answers of the controllers it
+    waits for (:meth:`PlantSimNode._answers_awaited`), at most its ``start_answer_timeout`` s, then
+    log each start.
+
+    The matched-endpoint counts of :func:`run_plants` are the plant's side of discovery only: its
+    command reader knows the controller's writer, but the writer may not know the reader yet (its
+    subscription announcement lost and repaired at the next discovery heartbeat, seconds with 10 %
+    packet loss); the writer's commands go nowhere until then and the run would start on the
+    fail-safe. An answer to sample 0 proves both directions. The wait (until the clock starts:
+    plants sharing a process share it) is reported (``start_answer_s`` in the stats, the start line)
+    and left out of the latency and jitter figures.
+    """
+    start = time.monotonic()
+    pending = [p for p in plants if p._answers_awaited() > 0 and p.start_answer_timeout > 0]
+    done: dict[PlantSimNode, tuple[list[str], float | None]] = {}  # answers, seconds until the last (None: timed out)
+    next_note = start + WAITING_NOTE_S
+    while pending and running():
+        still = []
+        for plant in pending:
+            with plant.lock:
+                answered = plant._answered_start()
+            waited = time.monotonic() - start
+            if len(answered) >= plant._answers_awaited():
+                done[plant] = (answered, waited)
+            elif waited > plant.start_answer_timeout:
+                done[plant] = (answered, None)
+            else:
+                still.append(plant)
+        pending = still
+        if pending and time.monotonic() >= next_note:
+            next_note += WAITING_NOTE_S
+            for plant in pending:
+                with plant.lock:
+                    answered = plant._answered_start()
+                plant.get_logger().info(f"sample 0 waits {time.monotonic() - start:.0f} s for its answers: "
+                                        f"{len(answered)}/{plant._answers_awaited()} ({', '.join(answered) or 'none'})")
+        if pending:
+            spin_once(0.001)
+    waited = time.monotonic() - start
+    for plant in plants:
+        if plant not in done:  # nothing to wait for (or stopped while waiting)
+            plant._announce_start()
+            continue
+        answered, after = done[plant]
+        plant.timing.start_answer_s = waited
+        if after is None:
+            plant.get_logger().warning(
+                f"sample 0 has {len(answered)} of the {plant._answers_awaited()} answers it waits for after "
+                f"{plant.start_answer_timeout:g} s ({', '.join(answered) or 'none'}): starting anyway; the "
+                "command publishers are matched but their commands do not arrive (a controller that cannot "
+                "use the state, or discovery still incomplete): the fail-safe drives until they do")
+            plant._announce_start(f", {len(answered)} of {plant._answers_awaited()} answers: the clock starts "
+                                  f"after {1e3 * waited:.1f} ms")
+        else:
+            plant._announce_start(f", answered by {', '.join(answered)} after {1e3 * after:.1f} ms: the clock "
+                                  f"starts after {1e3 * waited:.1f} ms")
 
 
 class PlantLoop(threading.Thread):

@@ -139,6 +139,11 @@ class PlantSimulator:
         """Names of the controllers that have sent a command."""
         return list(self._latest)
 
+    def has_answered(self, source: str, seq: int) -> bool:
+        """Whether ``source`` has sent a command answering sample ``seq`` or a later one."""
+        cmd = self._latest.get(source)
+        return cmd is not None and cmd.state_seq >= seq
+
     def awaited_command(self) -> Command | None:
         """The selected controller's command if it answers the current sample, else None."""
         cmd = self._latest.get(self.selected)

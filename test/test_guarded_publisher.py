@@ -43,3 +43,41 @@ def test_refusals_are_counted_logged_sparsely_and_the_rest_is_sent():
 def test_nothing_refused_reports_nothing():
     guarded = GuardedPublisher(_Publisher(set()), _Logger(), "command")
     assert guarded.publish("x") and guarded.report() == ""
+
+
+def test_a_command_reader_matching_after_the_command_gets_it_again(ros):
+    # volatile durability: a reader that matches after a write never gets it (the control below);
+    # the command publisher re-sends its newest command at every new match
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from gpi_ros.nodes import cdr
+    from gpi_ros.nodes.common import STREAM_QOS
+    from gpi_ros.nodes.publish import create_command_publisher
+    from gpi_ros_interfaces.msg import ForceCommand
+
+    node = rclpy.create_node("resend_probe", namespace="/resend")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        out = create_command_publisher(node, STREAM_QOS)
+        plain = node.create_publisher(ForceCommand, "command_plain", STREAM_QOS)  # the control
+        sent = [cdr.encode_command((1, 0), seq, [0.5 * seq], "k") for seq in (7, 8)]
+        for data in sent:
+            out.publish(data, 0)
+            plain.publish(data)
+        got: dict[str, list[bytes]] = {"command": [], "command_plain": []}
+        for topic in got:
+            node.create_subscription(ForceCommand, topic, got[topic].append, STREAM_QOS, raw=True)
+        deadline = time.monotonic() + 10.0
+        while not got["command"] and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + 0.5  # anything else in flight
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        assert got["command"] == [sent[-1]] and out.resent == 1  # the newest only, once
+        assert got["command_plain"] == []
+    finally:
+        node.destroy_node()

@@ -50,3 +50,22 @@ def test_missed_periods_and_late_answers_are_listed_for_attribution():
     stats = timing.summary(dt=1e-3, missed=2, overruns=0)
     assert stats["missed_windows"] == [[0.001, 0.0025], [0.0025, 0.0035]]
     assert stats["late_answer_seqs"] == [2]
+
+
+def test_a_start_wait_is_reported_and_left_out_of_the_period_figures():
+    # sample 0 waited 2 s for its answer (the clock started then): not a 2 s latency nor a 2 s period
+    timing = TimingRecorder(capacity=4)
+    publish = [0.0, 2.001, 2.002, 2.003]
+    for seq, (t, lat) in enumerate(zip(publish, [math.nan, 2.0, 3e-4, 1e-4])):
+        timing.record(t, lat, seq)
+    for seq, delay in enumerate([2.0, 3e-4, 1e-4]):
+        timing.answered(seq, publish[seq] + delay)
+    timing.start_answer_s = 2.0
+    stats = timing.summary(dt=1e-3, missed=0, overruns=0)
+    assert stats["start_answer_s"] == 2.0
+    assert stats["latency_us"]["max"] == pytest.approx(300.0) and stats["answer_latency_us"]["max"] == pytest.approx(300.0)
+    assert stats["jitter_us"]["max"] == pytest.approx(0.0, abs=1e-3) and stats["answered"] == 2
+    assert stats["late_answer_seqs"] == []
+    timing.start_answer_s = None  # the same records without the start wait: sample 0's answer is a period's
+    stats = timing.summary(dt=1e-3, missed=0, overruns=0)
+    assert stats["latency_us"]["max"] == pytest.approx(2e6) and stats["late_answer_seqs"] == [0]

@@ -37,10 +37,10 @@ from gpi_ros.core.probing import ProbingConfig
 from gpi_ros.core.scenario import LEARNER_TYPES, make_adaptive_lqr, make_gpi_learner, make_offpolicy_learner
 from gpi_ros.nodes import cdr
 from gpi_ros.nodes.backlog import StateBacklog
-from gpi_ros.nodes.publish import GuardedPublisher
+from gpi_ros.nodes.publish import create_command_publisher
 from gpi_ros.nodes.common import (declare_state_qos, declare_stream_qos, STATUS_QOS, accepted, declare, declare_cost, flat_matrix,
                                   rejected, spin)
-from gpi_ros_interfaces.msg import ForceCommand, GpiStatus, PlantState
+from gpi_ros_interfaces.msg import GpiStatus, PlantState
 
 FLAG_STATE_RESET = PlantState.FLAG_STATE_RESET
 FLAG_LOCKSTEP = PlantState.FLAG_LOCKSTEP
@@ -169,8 +169,9 @@ class GpiControllerNode(Node):
             self.get_logger().info(f"resumed from {self.weights_file}: K = {self.learner.gain.tolist()}")
 
         qos = declare_stream_qos(self)
-        self.command_pub = self.create_publisher(ForceCommand, "command", qos)
-        self.command_out = GuardedPublisher(self.command_pub, self.get_logger(), "command")  # a refusal loses one
+        # a refusal loses one command; a reader matching late gets the newest one again
+        self.command_out = create_command_publisher(self, qos)
+        self.command_pub = self.command_out.publisher
         self.status_pub = self.create_publisher(GpiStatus, "gpi_status", STATUS_QOS)
         # raw CDR both ways (gpi_ros.nodes.cdr): no rosidl conversion per sample
         state_sub = self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos), raw=True)

@@ -18,10 +18,10 @@ from gpi_ros.core.controllers import LinearFeedback
 from gpi_ros.core.lqr import lqr
 from gpi_ros.nodes import cdr
 from gpi_ros.nodes.backlog import StateBacklog
-from gpi_ros.nodes.publish import GuardedPublisher
+from gpi_ros.nodes.publish import create_command_publisher
 from gpi_ros.nodes.common import declare_state_qos, declare_stream_qos, declare, declare_cost, declare_plant, flat_matrix, spin
 from gpi_ros.core.errors import ConfigError
-from gpi_ros_interfaces.msg import ForceCommand, PlantState
+from gpi_ros_interfaces.msg import PlantState
 
 
 class LqrControllerNode(Node):
@@ -46,8 +46,9 @@ class LqrControllerNode(Node):
         self.controller = LinearFeedback(gain)
         self.n, self.m = plant.n, plant.m
         qos = declare_stream_qos(self)
-        self.command_pub = self.create_publisher(ForceCommand, "command", qos)
-        self.command_out = GuardedPublisher(self.command_pub, self.get_logger(), "command")  # a refusal loses one
+        # a refusal loses one command; a reader matching late gets the newest one again
+        self.command_out = create_command_publisher(self, qos)
+        self.command_pub = self.command_out.publisher
         # raw CDR both ways (gpi_ros.nodes.cdr): no rosidl conversion per sample
         state_sub = self.create_subscription(PlantState, "state", self._on_state, declare_state_qos(self, qos), raw=True)
         self.backlog = StateBacklog(state_sub)  # behind the plant: answer the newest sample only
