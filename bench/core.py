@@ -334,7 +334,10 @@ def bench_suite_update(calls: int) -> list[Row]:
         rows.append(_row("suite update", f"the sample that opened that window (the window before it ended: "
                          f"{kind}{'; an update' if kind == 'early fit' else ''})", CHAIN6, name, opening,
                          target=SCALE_TARGET_S if kind in ("early fit", "update") else None))
-        if merging:
+        if merging and name == "offpolicy":
+            rows.append(_row("suite update", "the same sample with each iteration's QR on the whole compressed "
+                             "system (no triangular lead, as at commit ae5eea6)", CHAIN6, name, merging))
+        elif merging:
             rows.append(_row("suite update", "the same sample without the row factor prepared for the early "
                              "fits' reads (merged at the read, as at commit 07184d1)", CHAIN6, name, merging))
         # one solve of the compressed system (2L + 1 or 2L + mn rows, gpi_ros.core.row_factor): what each
@@ -510,7 +513,9 @@ def time_window_closes(capture: Capture, scenario: Scenario, name: str, calls: i
     decision (an early fit, a window-end update, a refusal; "no event"); the same on copies without the
     row factor prepared for the early fits' reads (``merging``, interleaved; empty when that start is
     the window-end decision's too, or not prepared); and every ``observe`` of the window that closes a
-    sub-interval (where the learners' early fits, R-factor folds and prepared merges run). The learner
+    sub-interval (where the learners' early fits, R-factor folds and prepared merges run). For the
+    off-policy learner ``merging`` is the same call solving each policy iteration's whole compressed
+    system (no triangular lead: ``solve`` instead of ``solve_with_triangular_lead``). The learner
     is fed up to that window's start in batches, then one sample at a time."""
     learner = build_controller(scenario.controller(name), scenario)
     traj = capture.trajectory
@@ -524,11 +529,14 @@ def time_window_closes(capture: Capture, scenario: Scenario, name: str, calls: i
     # the early fits' own prepared start (RowFactors.prepare_window_end(eager=True)), when the window-end
     # reads start elsewhere: the same call on copies without it, interleaved, merges at the read instead
     compare = eager_start in followers and len(followers) > 1
+    compare_lead = getattr(learner, "_lead_solve", False)  # off-policy: against each iteration's full QR
     for i in range(calls + 1):
-        for without in ((False, True) if compare else (False,)):
+        for without in ((False, True) if compare or compare_lead else (False,)):
             fresh = copy.deepcopy(learner)
-            if without:
+            if without and compare:
                 fresh._factors._segments[-1].followers.pop(eager_start)
+            if without and compare_lead:
+                fresh._lead_solve = False
             start = time.perf_counter()
             fresh.observe(traj.t[k0], traj.x[k0], traj.u[k0])
             if i:

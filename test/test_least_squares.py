@@ -149,3 +149,42 @@ def test_a_column_order_changes_the_rounding_only(cond):
     np.testing.assert_allclose(fit.W, W, rtol=1e-12 * cond, atol=1e-12 * cond * np.abs(W).max())
     assert fit.rank == r
     np.testing.assert_allclose(fit.cond, c, rtol=1e-9)
+
+
+@pytest.mark.parametrize("cond,rank", [(1e2, None), (1e7, None), (1e11, None), (1e4, 85)])
+def test_a_triangular_lead_gives_the_same_fit_as_the_full_qr(cond, rank):
+    # an R factor's columns first (triangular, zero below), then dense ones: the off-policy equations
+    from scipy.linalg import lapack
+
+    from gpi_ros.core.least_squares import solve_with_triangular_lead
+
+    A, b = _system(200, 168, cond, seed=3)
+    R = np.linalg.qr(A, mode="r")
+    G = np.random.default_rng(4).standard_normal((168 - 78, 12))
+    Phi = np.concatenate((R[:, :78], R[:, 78:] @ G), axis=1)
+    if rank is not None:  # short rank in the dense columns: both go to the SVD solver
+        Phi[:, rank:] = Phi[:, rank - 1 : rank][:, [0] * (90 - rank)]
+    Psi = R @ b[:168]
+    inverse, info = lapack.dtrtri(R[:78, :78])
+    assert info == 0
+    fast, full = solve_with_triangular_lead(Phi, Psi, inverse, rows=900), solve(Phi, Psi, rows=900)
+    assert fast.rank == full.rank == (90 if rank is None else rank)
+    assert fast.cond == pytest.approx(full.cond, rel=1e-6)
+    assert fast.low <= fast.cond <= fast.high
+    expected = np.linalg.lstsq(Phi, Psi, rcond=None)[0]
+    assert np.linalg.norm(fast.W - full.W) <= 1e-12 * min(full.cond, 1e12) * max(1.0, np.linalg.norm(expected))
+    for limit in (1e3, 1e8, 1e12):  # the same decisions
+        assert fast.cond_over(limit) == full.cond_over(limit)
+
+
+def test_a_triangular_lead_without_enough_rows_below_falls_back():
+    from scipy.linalg import lapack
+
+    from gpi_ros.core.least_squares import solve_with_triangular_lead
+
+    A, b = _system(40, 20, 1e3)
+    R = np.linalg.qr(A, mode="r")
+    Phi = R[:12]  # 12 rows, 8 of them under the 4-column lead: fewer than the 16 dense columns
+    inverse = lapack.dtrtri(R[:4, :4])[0]
+    fast, full = solve_with_triangular_lead(Phi, b[:12], inverse), solve(Phi, b[:12])
+    assert fast.rank == full.rank and np.allclose(fast.W, full.W)

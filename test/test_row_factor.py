@@ -276,3 +276,23 @@ def test_learner_decisions_from_the_factors_equal_the_decisions_from_the_rows(mo
     assert RESTART in {k for k, _ in events} and sum(k == UPDATE for k, _ in events) >= 3
     for a, b in zip(factored.events, rows.events):
         np.testing.assert_allclose(a.weights, b.weights, rtol=1e-7, atol=1e-9 * np.abs(b.weights).max())
+
+
+def test_the_triangle_of_a_factor_with_stacked_rows_has_its_gram_matrix():
+    # 3 rows of a block of 4 wait, stacked on top of the triangle: triangle() folds them into a copy
+    rng = np.random.default_rng(5)
+    rows, groups = _stream(rng, [13], 6)
+    factors = RowFactors(6, span=40, anchored=True, block=4)
+    for row, group in zip(rows, groups):
+        factors.append(row, int(group))
+    stacked = factors.of_newest(13)
+    assert stacked.R.shape == (6 + 1, 6)
+    before = stacked.R.copy()
+    T = stacked.triangle()
+    assert T.shape == (6, 6) and np.array_equal(np.tril(T, -1), np.zeros((6, 6)))
+    np.testing.assert_allclose(T.T @ T, stacked.R.T @ stacked.R, rtol=1e-12, atol=1e-12)
+    assert np.array_equal(stacked.R, before)  # a copy: the factor read is unchanged
+    for _ in range(3):  # the block fills and folds: a plain triangle is returned as it is
+        factors.append(rng.standard_normal(6), int(groups[-1]))
+    square = factors.of_newest(16)
+    assert square.R.shape == (6, 6) and square.triangle() is square.R

@@ -172,25 +172,76 @@ def solve(Phi: np.ndarray, Psi: np.ndarray, rows: int | None = None, bracket: bo
         augmented[:, L] = Psi
         qr, _, _, info = lapack.dgeqrf(augmented, overwrite_a=1)
         if info == 0:
-            R, top = _upper_triangle(qr[:L, :L]), qr[:L, L]
+            R = _upper_triangle(qr[:L, :L])
             inverse, info = lapack.dtrtri(R) if bracket else (None, 1)
-            high = _frobenius(R) * _frobenius(inverse) if info == 0 else math.inf
-            if not math.isfinite(high):  # (no R⁻¹, or one too large to bound anything)
-                inverse, high = None, math.inf
-            fit = Solution(None, L, None, R, inverse, high)
-            full_rank_below = 1.0 / (max(rows, L) * _EPS)  # the cut-off: full rank iff cond < this
-            if fit.high * _MARGIN <= full_rank_below:  # certainly full rank: the singular values can wait
-                fit.W, info = lapack.dtrtrs(R, top)
-                if info == 0:
-                    return fit
-            elif fit.low < full_rank_below * _MARGIN:  # not certainly short: the singular values decide
-                _, svals, _, info = lapack.dgesdd(R, compute_uv=0)
-                if info == 0 and np.all(np.isfinite(svals)) and svals[-1] > max(rows, L) * _EPS * svals[0]:
-                    W, info = lapack.dtrtrs(R, top)
-                    if info == 0:
-                        return Solution(W, L, float(svals[0] / svals[-1]))
+            fit = _from_triangle(R, qr[:L, L], inverse if info == 0 else None, rows)
+            if fit is not None:
+                return fit
     W, cond, rank = _svd_least_squares(Phi, Psi, rows)
     return Solution(W, rank, cond)
+
+
+def solve_with_triangular_lead(Phi: np.ndarray, Psi: np.ndarray, lead_inverse: np.ndarray,
+                               rows: int | None = None) -> Solution:
+    """:func:`solve` of a system whose first ``k`` columns are upper triangular in its first ``k`` rows
+    and zero below them (the columns of an R factor), given the inverse of that ``k x k`` triangle.
+
+    With ``Φ̂ = [T C_1; 0 C_2]`` the QR of ``[Φ̂ Ψ̂]`` is that of its lower block ``[C_2 Ψ̂_2] = Q_2
+    [R_2 r_2; 0 ρ]`` alone: ``R = [T C_1; 0 R_2]``, ``Q'Ψ̂ = [Ψ̂_1; r_2]``, and ``R⁻¹ = [T⁻¹,
+    -T⁻¹ C_1 R_2⁻¹; 0, R_2⁻¹]``. The off-policy learner's equations are such a system (``T``: the
+    value columns of its rows' R factor, the same in every policy iteration): one ``(rows - k) x
+    (L - k + 1)`` QR per iteration instead of ``rows x (L + 1)``. The same solution (up to rounding),
+    rank, bracket and singular values as :func:`solve`, which it falls back to when the lower block
+    has fewer rows than columns or a triangle is singular.
+    """
+    given, L = Phi.shape
+    k = lead_inverse.shape[0]
+    rows = given if rows is None else max(int(rows), given)
+    rest = L - k
+    if not (0 < k < L and given - k >= rest):
+        return solve(Phi, Psi, rows)
+    lower = np.empty((given - k, rest + 1), order="F")
+    lower[:, :rest] = Phi[k:, k:]
+    lower[:, rest] = Psi[k:]
+    qr, _, _, info = lapack.dgeqrf(lower, overwrite_a=1)
+    if info == 0:
+        R2 = _upper_triangle(qr[:rest, :rest])
+        inverse2, info = lapack.dtrtri(R2)
+        if info == 0:
+            R = np.zeros((L, L), order="F")
+            R[:k, :] = Phi[:k, :]
+            R[k:, k:] = R2
+            inverse = np.zeros((L, L), order="F")
+            inverse[:k, :k] = lead_inverse
+            inverse[k:, k:] = inverse2
+            inverse[:k, k:] = -(lead_inverse @ Phi[:k, k:]) @ inverse2
+            fit = _from_triangle(R, np.concatenate((Psi[:k], qr[:rest, rest])), inverse, rows)
+            if fit is not None:
+                return fit
+    return solve(Phi, Psi, rows)
+
+
+def _from_triangle(R: np.ndarray, top: np.ndarray, inverse: np.ndarray | None, rows: int) -> Solution | None:
+    """The full-rank solution ``R⁻¹ top`` of a system whose QR gave ``R`` and ``top = (Q'Ψ̂)[:L]``, with
+    the bracket from ``R⁻¹`` (None: not known); None when the rank is short or LAPACK fails (the SVD
+    solver decides then)."""
+    L = R.shape[0]
+    high = _frobenius(R) * _frobenius(inverse) if inverse is not None else math.inf
+    if not math.isfinite(high):  # (no R⁻¹, or one too large to bound anything)
+        inverse, high = None, math.inf
+    fit = Solution(None, L, None, R, inverse, high)
+    full_rank_below = 1.0 / (max(rows, L) * _EPS)  # the cut-off: full rank iff cond < this
+    if fit.high * _MARGIN <= full_rank_below:  # certainly full rank: the singular values can wait
+        fit.W, info = lapack.dtrtrs(R, top)
+        if info == 0:
+            return fit
+    elif fit.low < full_rank_below * _MARGIN:  # not certainly short: the singular values decide
+        _, svals, _, info = lapack.dgesdd(R, compute_uv=0)
+        if info == 0 and np.all(np.isfinite(svals)) and svals[-1] > max(rows, L) * _EPS * svals[0]:
+            W, info = lapack.dtrtrs(R, top)
+            if info == 0:
+                return Solution(W, L, float(svals[0] / svals[-1]))
+    return None
 
 
 def least_squares(Phi: np.ndarray, Psi: np.ndarray, rows: int | None = None) -> tuple[np.ndarray, float, int]:

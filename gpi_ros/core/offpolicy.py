@@ -36,7 +36,7 @@ from .detection import ChangeDetector
 from .errors import ConfigError
 from .events import REJECTED, RESTART, UPDATE, LearnerEvent
 from .gpi import SUBINTERVAL, max_eigenvalue
-from .least_squares import describe_cond, solve
+from .least_squares import describe_cond, solve, solve_with_triangular_lead
 from .probing import ProbingConfig, probing_config
 from .row_factor import RowFactor, RowFactors, unit_products, vech_units
 from .validation import as_matrix, check_pd, check_psd, integer, positive
@@ -178,6 +178,7 @@ class OffPolicyLearner(WindowedLearner):
         self._K = self.K0.copy()
         self.weights = np.zeros(self.L)
         self._fit: tuple[np.ndarray, np.ndarray] | None = None  # (K evaluated, z) of the last accepted fit
+        self._lead_solve = True  # (bench/core.py times the same fits with False: each iteration's full QR)
         self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor,
                                         self.config.noise_sigmas, rise=self.config.detect_rise)
 
@@ -245,17 +246,17 @@ class OffPolicyLearner(WindowedLearner):
         """The R factor of the ``rows`` newest rows when one serves (:meth:`RowFactors.worth_it`)."""
         return self._factors.worth_it(rows)
 
-    def _factored_equations(self, K: np.ndarray, factor: RowFactor) -> tuple[np.ndarray, np.ndarray]:
-        """``(R G_A(K), R g_b(K))``: :meth:`_equations` compressed (row_factor module). ``G_A`` maps
-        ``φ`` differences to the ``W`` columns and ``I_ux`` (``G_ux``), ``I_xx`` (``2 vec(R K U_k)``) to
-        the coupling; ``g_b`` maps ``vech I_xx`` to ``⟨Q + K'RK, U_k⟩``."""
+    def _factored_equations(self, K: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(R G_A(K), R g_b(K))`` for the rows' factor ``R``: :meth:`_equations` compressed (row_factor
+        module). ``G_A`` maps ``φ`` differences to the ``W`` columns and ``I_ux`` (``G_ux``), ``I_xx``
+        (``2 vec(R K U_k)``) to the coupling; ``g_b`` maps ``vech I_xx`` to ``⟨Q + K'RK, U_k⟩``. With
+        ``R`` triangular the ``W`` columns are its first ``L`` (:meth:`_iterate` exploits it)."""
         L, mn = self.L, self.m * self.n_states
         i, j = self._vech  # the unit U_k has its ones at (i_k, j_k) and (j_k, i_k)
         RK = self.R @ K
         G_xx = 2.0 * unit_products(self._vech, RK.T).transpose(0, 2, 1).reshape(L, mn)  # R K U_k = (U_k (RK)')'
         S = self.Q + K.T @ RK
         w = np.where(i == j, S[i, j], S[i, j] + S[j, i])  # ⟨S, U_k⟩
-        R = factor.R
         A = np.empty((R.shape[0], L + mn), order="F")  # (the solve's QR is Fortran-ordered)
         A[:, :L] = R[:, :L]
         A[:, L:] = R[:, L : L + mn] @ self._G_ux + R[:, L + mn :] @ G_xx
@@ -398,15 +399,25 @@ class OffPolicyLearner(WindowedLearner):
         excitation = False
         rows = idx.stop - idx.start if isinstance(idx, slice) else len(idx)
         factor = self._factor_of(rows) if isinstance(idx, slice) and idx.stop == self._rows.ptr else None
+        # the factor's triangle: its first L columns, the W columns of every iteration's equations, are
+        # triangular, and each solve then factors only the coupling columns (solve_with_triangular_lead)
+        R = None if factor is None else factor.triangle()
+        lead_inverse = None
+        if R is not None and self._lead_solve and np.all(np.isfinite(R)):
+            lead_inverse, info = lapack.dtrtri(R[: self.L, : self.L])
+            if info != 0 or not np.all(np.isfinite(lead_inverse)):
+                lead_inverse = None
         for i in range(self.config.iterations):
-            if factor is not None:
-                A, b = self._factored_equations(K, factor)
+            if R is not None:
+                A, b = self._factored_equations(K, R)
             else:
                 A, b = self._equations(K, idx)
             if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
                 problem = "non-finite data"
                 break
-            fit = solve(A, b, rows=rows)  # (cond bracketed: the singular values only where the bracket does not decide)
+            # (cond bracketed: the singular values only where the bracket does not decide)
+            fit = (solve(A, b, rows=rows) if lead_inverse is None else
+                   solve_with_triangular_lead(A, b, lead_inverse, rows=rows))
             z = fit.W
             if fit.rank < A.shape[1] or fit.cond_over(self.config.cond_max):
                 problem = f"rank condition not met: {describe_cond('cond', fit)} > cond_max = {self.config.cond_max:g}"

@@ -106,6 +106,15 @@ class RowFactor:
     column_sums: np.ndarray
     rows: int
 
+    def triangle(self) -> np.ndarray:
+        """``R`` as its ``c x c`` upper triangle (the stacked pending rows folded into a copy;
+        ``R`` itself when there are none): the same ``R'R``."""
+        columns = self.R.shape[1]
+        pending = self.R.shape[0] - columns
+        if pending <= 0:
+            return self.R
+        return _fold(np.array(self.R[pending:], order="F"), np.array(self.R[:pending]))
+
 
 def _fold(R: np.ndarray, rows: np.ndarray, triangular: bool = False) -> np.ndarray:
     """The triangle of ``[R; rows]`` (``rows`` upper triangular ``c x c`` with ``triangular``)."""
