@@ -399,15 +399,19 @@ class OffPolicyLearner(WindowedLearner):
         excitation = False
         rows = idx.stop - idx.start if isinstance(idx, slice) else len(idx)
         factor = self._factor_of(rows) if isinstance(idx, slice) and idx.stop == self._rows.ptr else None
-        # the factor's triangle: its first L columns, the W columns of every iteration's equations, are
-        # triangular, and each solve then factors only the coupling columns (solve_with_triangular_lead)
-        R = None if factor is None else factor.triangle()
+        R = None if factor is None else factor.R
         lead_inverse = None
-        if R is not None and self._lead_solve and np.all(np.isfinite(R)):
-            lead_inverse, info = lapack.dtrtri(R[: self.L, : self.L])
-            if info != 0 or not np.all(np.isfinite(lead_inverse)):
-                lead_inverse = None
         for i in range(self.config.iterations):
+            if i == 1 and R is not None and self._lead_solve:
+                # from the second iteration on: the factor's triangle (pending rows folded into a copy), whose
+                # first L columns, the W columns of every iteration's equations, are triangular; each solve
+                # then factors only the coupling columns (solve_with_triangular_lead). Not for the first
+                # solve: a fit refused there (most refusals) would pay the fold and the inverse for nothing.
+                R = factor.triangle()
+                if np.all(np.isfinite(R)):
+                    lead_inverse, info = lapack.dtrtri(R[: self.L, : self.L])
+                    if info != 0 or not np.all(np.isfinite(lead_inverse)):
+                        lead_inverse = None
             if R is not None:
                 A, b = self._factored_equations(K, R)
             else:
