@@ -62,7 +62,9 @@ def test_a_parameter_file_applies_under_the_name_ros2_run_gives():
                 break
             time.sleep(0.5)
         assert got.stdout.strip() == "Double values are: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 4.0]", got
-        got = _ros2("param", "get", "/gpi/gpi_controller", "learner.T")
+        # (ros2 param waits 1 s for the node by default: a fresh-clone CI run's second call, through a
+        # direct node under load, said "Node not found" for a node the first call had just read)
+        got = _ros2("param", "get", "/gpi/gpi_controller", "learner.T", "--timeout", "15")
         assert got.stdout.strip() == "Double value is: 6.6", got
     finally:
         os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C in its terminal
