@@ -117,7 +117,10 @@ class TimingRecorder:
         answers = answers[np.isfinite(answers)] * 1e6
         usage = resource.getrusage(resource.RUSAGE_SELF)
         pct = (lambda a, q: float(np.percentile(a, q)) if a.size else float("nan"))
-        wall = float(self.publish[k - 1] - self.publish[0]) if k > 1 else float("nan")
+        # the periodic part: from sample 0, or after a start wait from the clock's start (sample 1 is due
+        # one period after it), so that the wait is not counted as periods due (bench/realtime.py)
+        wall = (float("nan") if k <= 1 else float(self.publish[k - 1] - self.publish[0]) if first == 0 else
+                float(self.publish[k - 1] - self.publish[1]) + dt)
         late_steps = np.flatnonzero(np.isnan(self.latency[1:k])) + 1  # sample 0 has no command to find
         stats = {
             "samples": int(self.count), "missed_periods": int(missed), "overruns": int(overruns),

@@ -66,6 +66,9 @@ def test_a_start_wait_is_reported_and_left_out_of_the_period_figures():
     assert stats["latency_us"]["max"] == pytest.approx(300.0) and stats["answer_latency_us"]["max"] == pytest.approx(300.0)
     assert stats["jitter_us"]["max"] == pytest.approx(0.0, abs=1e-3) and stats["answered"] == 2
     assert stats["late_answer_seqs"] == []
+    # the periodic part's wall time: 3 periods from the clock's start (sample 1 one period after it)
+    assert stats["wall_s"] == pytest.approx(0.003) and stats["achieved_rate_hz"] == pytest.approx(1000.0)
     timing.start_answer_s = None  # the same records without the start wait: sample 0's answer is a period's
     stats = timing.summary(dt=1e-3, missed=0, overruns=0)
     assert stats["latency_us"]["max"] == pytest.approx(2e6) and stats["late_answer_seqs"] == [0]
+    assert stats["wall_s"] == pytest.approx(2.003)
