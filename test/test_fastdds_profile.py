@@ -125,10 +125,14 @@ def test_node_process_receives_on_sockets_with_the_profiles_buffer_size(tmp_path
         assert plant.running(), plant.log_path.read_text()[-2000:]
         lines = subprocess.run(["ss", "-uampn"], capture_output=True, text=True, timeout=10).stdout.splitlines()
     base = 7400 + 250 * int(os.environ.get("ROS_DOMAIN_ID", "0"))  # RTPS well-known ports of the domain
+    # the receiving (listen) sockets: discovery/user multicast (+0, +1) and unicast (+10/+11 + 2 x participant
+    # id, a few participants here); not the ephemeral send sockets, which may land anywhere in the domain's
+    # range above 32768 (a CI run at domain 193 had one at base + 243, with the kernel's default buffer)
+    listening = {base, base + 1} | {base + offset + 2 * p for offset in (10, 11) for p in range(8)}
     sizes = {}
     for i, line in enumerate(lines[:-1]):
         if f"pid={plant.pid}," in line:
             port = int(line.split()[3].rsplit(":", 1)[1])
-            if base <= port < base + 250:  # the receiving (listen) sockets, not the ephemeral send ones
+            if port in listening:
                 sizes[port] = int(re.search(r"rb(\d+)", lines[i + 1]).group(1))
     assert sizes and min(sizes.values()) >= 4 << 20, sizes  # the kernel reports twice the 4 MiB asked for
