@@ -8,7 +8,7 @@ For each plant it prints the phases with ``K*`` (python-control's LQR of that ph
 model; for the Duffing chain its linearization at ``x = 0``) and then one row per controller
 entry of the file: the gain error ``|K - K*|/|K*|`` at each phase end, stability of
 ``A - BK`` there, the detection delay after each change, ``J/V*`` per phase
-(``V* = x'P*x`` at the phase start), restarts and refused windows per phase, the probing time
+(``V* = x'P*x`` at the phase start), restarts, withdrawn updates and refused windows per phase, the probing time
 and the cost ``J`` spent while probing, and the wall time of the run. A controller entry that
 the scenario loader refuses (e.g. a default ``n`` below the number of unknowns) gets one row
 with the loader's message: that is what a user of today's defaults sees.
@@ -119,7 +119,7 @@ def format_plant(result: dict) -> str:
                      f"{_matrix(K)} |")
     lines.append("")
     head = ["controller", "gain err (phase ends)", "stable", "detection", "J/V*", "V*(x start)", "restarts",
-            "refused", "probing", "wall"]
+            "withdrawn", "refused", "probing", "wall"]
     lines.append("| " + " | ".join(head) + " |")
     lines.append("|" + "|".join("---" for _ in head) + "|")
     for r in result["rows"]:
@@ -133,6 +133,7 @@ def format_plant(result: dict) -> str:
                  " / ".join("-" if v is None else f"{v:.3g}" for v in r["J_over_V"]),
                  " / ".join("-" if v is None else f"{v:.3g}" for v in r["optimal_cost_from_phase_start"]),
                  " / ".join(str(v) for v in r["restarts"]),
+                 " / ".join(str(v) for v in r.get("withdrawn", [0] * len(r["restarts"]))),
                  " / ".join(str(v) for v in r["windows_refused"]),
                  " / ".join(f"{t:.1f} s, J {j:.3g}" if t else "0" for t, j in zip(r["probing_time_s"], r["probing_J"])),
                  f"{r['wall_s']:.1f} s"]

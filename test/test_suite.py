@@ -205,13 +205,26 @@ def test_model_free_defaults_find_the_duffing_chains_local_gain_in_the_files_pha
     for i, (err, stable) in enumerate(zip(c["gain_error"], c["stable"])):
         assert stable and err <= 0.01, f"phase {i}: gain error {err:.3g}, stable {stable}"
     assert c["detection_delay_s"][0] is not None and c["detection_delay_s"][0] <= 1.0
-    # a "cannot learn" notice after an update of the same episode says whose gain is in force
-    for notice in (e for e in traj.events if e.kind == "stalled"):
-        earlier = [e for e in traj.events if e.t <= notice.t and e.kind in ("update", "restart")]
-        if earlier and earlier[-1].kind == "update":
-            assert f"the gain in force is from the update at {earlier[-1].t:.6g} s" in notice.reason
-        else:
-            assert "the gain in force" not in notice.reason
+    # the damaged phase restarts once, at the damage: its early fits that did not hold are withdrawn
+    # (an update on probation, test/test_withdrawal.py); the first phase still restarts where one value
+    # does not fit the rows (docs/suite.md: before withdrawals gpi 2 / 2, offpolicy 3 / 6)
+    assert c["restarts"][1] == 1 and c["withdrawn"][1] >= 1
+    assert c["restarts"][0] <= {"gpi": 1, "offpolicy": 2}[controller]
+    # a "cannot learn" notice after an update of the same episode says whose gain is in force (a
+    # withdrawn update gives way to the one before it)
+    in_force: list[float] = []
+    for e in traj.events:
+        if e.kind == "update":
+            in_force.append(e.t)
+        elif e.kind == "withdrawn":
+            in_force.pop()
+        elif e.kind == "restart":
+            in_force.clear()
+        elif e.kind == "stalled":
+            if in_force:
+                assert f"the gain in force is from the update at {in_force[-1]:.6g} s" in e.reason
+            else:
+                assert "the gain in force" not in e.reason
 
 
 def check_every_applied_gain_stabilizes(data: dict, traj) -> None:

@@ -10,9 +10,13 @@ UPDATE = "update"
 HALT = "halt"
 RESTART = "restart"
 REJECTED = "rejected"
+#: An update on probation whose estimate did not predict its own policy's data, while the rows since the
+#: (re)start, those that showed it included, fit one value: a fit that extrapolated, not a change. The
+#: learner returns to the estimate and gain it had before the update and keeps every row.
+WITHDRAWN = "withdrawn"
 #: The learner cannot learn (windows refused in a row, probing off or capped): said once per episode.
 STALLED = "stalled"
-EVENT_KINDS = (UPDATE, HALT, RESTART, REJECTED, STALLED)
+EVENT_KINDS = (UPDATE, HALT, RESTART, REJECTED, STALLED, WITHDRAWN)
 
 
 @dataclass(frozen=True)
@@ -26,8 +30,9 @@ class LearnerEvent:
     iteration
         Number of accepted updates so far (after this event).
     kind
-        ``"update"``, ``"halt"``, ``"restart"``, ``"rejected"`` or ``"stalled"`` (the learner cannot
-        learn with its settings; ``reason`` says why and which setting would help).
+        ``"update"``, ``"halt"``, ``"restart"``, ``"rejected"``, ``"stalled"`` (the learner cannot
+        learn with its settings; ``reason`` says why and which setting would help) or
+        ``"withdrawn"`` (an update on probation taken back: :data:`WITHDRAWN`).
     reason
         Why, in words (thresholds and the measured values).
     residual

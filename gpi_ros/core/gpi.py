@@ -89,7 +89,7 @@ from scipy.linalg import lapack
 
 from .basis import Basis, QuadraticBasis
 from .errors import ConfigError
-from .events import HALT, REJECTED, RESTART, UPDATE, LearnerEvent
+from .events import HALT, REJECTED, RESTART, UPDATE, WITHDRAWN, LearnerEvent
 from .least_squares import Solution, describe_cond, least_squares, solve
 from .probing import ProbingConfig, probing_config
 from .row_factor import RowFactor, RowFactors, unit_products, vech_units
@@ -401,6 +401,8 @@ class GpiLearner(WindowedLearner):
         self.iteration = 0
         self.weights = self.W0.copy()          # policy weights: u = -½R⁻¹D(x)'W
         self._value_of: np.ndarray | None = None  # W is the value of μ_E with these E; None: no estimate
+        self._before_update: tuple = (self.weights, self._value_of)  # estimate before the newest update
+        self._withdrawn_in_window = False  # no early fit in the window that follows a withdrawal
         self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor,
                                         self.config.noise_sigmas, rise=self.config.detect_rise)
         self._Rinv_Bt = self._Rinv @ self.B.T if self.B is not None else None
@@ -622,11 +624,12 @@ class GpiLearner(WindowedLearner):
                 restart = self._detect(t, row)
                 if restart is not None:
                     return [restart], True
-            elif self.config.eager and not last and self._stats.count >= self.L:
+            elif self.config.eager and not self._withdrawn_in_window and not last and self._stats.count >= self.L:
                 update = self._eager_fit(t)
                 if update is not None:
                     return [update], True
         if last:
+            self._withdrawn_in_window = False
             events += self._decide(t)
         else:
             self._stats.open(new_window=False, x_start=x, phi_start=phi)
@@ -656,9 +659,49 @@ class GpiLearner(WindowedLearner):
             G = self.basis.gradient(np.stack((S.x_start[row], S.x_end[row])))
             spread = sigma * float(np.linalg.norm(np.einsum("kln,l->kn", G, self.weights)))
         if not self._detector.update(eps, float(psi), spread):
+            if self._detector.above == 0:
+                self._predicted_one()
             return None
+        if self._on_probation:
+            withdrawal = self._withdraw_if_extrapolated(t, abs(eps))
+            if withdrawal is not None:
+                return withdrawal
         return self._restart(t, self._detector.reason(), abs(eps), self._detector.last_ratio, float("nan"),
                              keep=self._detector.above)
+
+    def _withdraw_if_extrapolated(self, t: float, residual: float) -> LearnerEvent | None:
+        """A detection while the newest update is on probation (windowing module): fit the value of the
+        evaluated policy ``μ_E`` on every row since the (re)start, the revealing ones included (eq. 27,
+        one solve). If it is accepted and fits the revealing rows to ``δ2``, withdraw the update and
+        return the event; else None (a change: the caller restarts)."""
+        c, S = self.config, self._stats
+        E = self._value_of
+        rows = min(S.count, self._learn_rows)
+        factor = self._factor_of(rows)
+        system = (self._factored_rows(factor, E) if factor is not None else
+                  _System(*_gpi_rows(S, E, recent=rows, anchored=c.anchored, dd=self._dd)))
+        W, fit, problem = self._fit(system)
+        if problem:
+            return None
+        def ratios(weights: np.ndarray, rows_: range) -> np.ndarray:
+            out = []
+            for row in rows_:
+                phi_row, psi = self._row(row, E)
+                out.append(abs(psi - phi_row @ weights) / max(psi + c.noise_floor, _TINY))
+            return np.array(out)
+
+        revealing = S.ptr - self._detector.above
+        verdict = self._pooled_verdict(ratios(W, range(revealing, S.ptr)), ratios(self.weights, range(S.ptr - rows, revealing)),
+                                       ratios(W, range(S.ptr - rows, revealing)), c.delta2)
+        if verdict is None:
+            return None
+        reason = self._withdrawal_reason(self._detector.reason(), verdict, rows)
+        self.weights, self._value_of = self._before_update
+        self._withdrawn()
+        self._withdrawn_in_window = True
+        self._detector.new_estimate()
+        self._set_gain()
+        return self._event(t, WITHDRAWN, reason, residual, self._detector.last_ratio, fit.cond)
 
     def _restart(self, t: float, reason: str, residual: float, normalized: float, cond: float,
                  keep: int = 0) -> LearnerEvent:
@@ -670,6 +713,7 @@ class GpiLearner(WindowedLearner):
             kept = np.array([self._policy_free_row(r) for r in idx]).reshape(len(idx), self._factors.columns)
             self._factors.restart(kept, self._stats.window[self._stats.ptr - self._stats.count : self._stats.ptr])
         self._episode_restart(t)
+        self._withdrawn_in_window = False
         self.weights = self.W0.copy()
         self._value_of = None
         self._detector.new_estimate()
@@ -787,6 +831,7 @@ class GpiLearner(WindowedLearner):
 
     def _apply_update(self, t: float, accepted: tuple[np.ndarray, np.ndarray, Solution], problem: str, sweeps: int,
                       r: float, normalized: float, prefix: str = "") -> LearnerEvent:
+        self._before_update = (self.weights, self._value_of)  # (a withdrawal returns to them)
         self.weights, self._value_of, fit = accepted  # (fresh arrays, never changed in place)
         cond = fit.cond
         self.iteration += 1

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .events import REJECTED, RESTART, STALLED, UPDATE
+from .events import REJECTED, RESTART, STALLED, UPDATE, WITHDRAWN
 from .lqr import is_hurwitz, lqr
 from .runner import Trajectory
 from .scenario import Scenario
@@ -74,13 +74,13 @@ def summarize_trajectory(traj: Trajectory, phases: list[Phase], Q: np.ndarray, R
     (``optimal_cost_from_phase_start``) and their ratio ``J_over_V``: ``V*`` is the
     infinite-horizon optimum from that state, so on a constant linear phase no controller
     gets ``J`` below ``V*`` minus the optimal cost still to come after the phase end (the
-    LQR of the paper's nominal phase: 0.716, its slow mode has not decayed at 30 s); the gain error against ``K*`` at the phase end, the number of restarts and
-    refused windows, the probing time and the cost ``J`` spent while probing. Detection
+    LQR of the paper's nominal phase: 0.716, its slow mode has not decayed at 30 s); the gain error against ``K*`` at the phase end, the number of restarts, of
+    updates withdrawn (on probation, :data:`~gpi_ros.core.events.WITHDRAWN`) and of refused windows, the probing time and the cost ``J`` spent while probing. Detection
     delays are listed for every phase after the first (None where nothing was detected); a
     phase that begins without a change (``after_ramp``) has no expected detection.
     """
     J_phases, gain_errors, stable, delays, convergence, v_opt = [], [], [], [], [], []
-    ratios, restarts, refused, probe_time, probe_cost = [], [], [], [], []
+    ratios, restarts, withdrawn, refused, probe_time, probe_cost = [], [], [], [], [], []
     dt = traj.t[1] - traj.t[0] if len(traj.t) > 1 else 0.0
     for i, phase in enumerate(phases):
         # step k covers [t_{k-1}, t_k): it belongs to the phase containing t_{k-1}
@@ -93,6 +93,7 @@ def summarize_trajectory(traj: Trajectory, phases: list[Phase], Q: np.ndarray, R
         probe_cost.append(float(np.sum(traj.step_cost[probed])))
         inside = [e for e in traj.events if phase.start - TIME_TOLERANCE <= e.t < phase.end - TIME_TOLERANCE]
         restarts.append(sum(e.kind == RESTART for e in inside))
+        withdrawn.append(sum(e.kind == WITHDRAWN for e in inside))
         refused.append(sum(e.kind == REJECTED and e.reason.startswith("window refused") for e in inside))
         opt = phase.optimal(Q, R)
         K_end = traj.gain_before(phase.end) if i + 1 < len(phases) else traj.final_gain
@@ -113,6 +114,7 @@ def summarize_trajectory(traj: Trajectory, phases: list[Phase], Q: np.ndarray, R
         "optimal_cost_from_phase_start": v_opt,
         "J_over_V": ratios,
         "restarts": restarts,
+        "withdrawn": withdrawn,
         "windows_refused": refused,
         "probing_time_s": probe_time,
         "probing_J": probe_cost,

@@ -34,7 +34,7 @@ from scipy.linalg import lapack
 from .basis import QuadraticBasis
 from .detection import ChangeDetector
 from .errors import ConfigError
-from .events import REJECTED, RESTART, UPDATE, LearnerEvent
+from .events import REJECTED, RESTART, UPDATE, WITHDRAWN, LearnerEvent
 from .gpi import SUBINTERVAL, max_eigenvalue
 from .least_squares import describe_cond, solve, solve_with_triangular_lead
 from .probing import ProbingConfig, probing_config
@@ -178,6 +178,8 @@ class OffPolicyLearner(WindowedLearner):
         self._K = self.K0.copy()
         self.weights = np.zeros(self.L)
         self._fit: tuple[np.ndarray, np.ndarray] | None = None  # (K evaluated, z) of the last accepted fit
+        self._before_update: tuple = (self._fit, self.weights, self._K)  # estimate before the newest update
+        self._withdrawn_in_window = False  # no early fit in the window that follows a withdrawal
         self._lead_solve = True  # (bench/core.py times the same fits with False: each iteration's full QR)
         self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor,
                                         self.config.noise_sigmas, rise=self.config.detect_rise)
@@ -271,30 +273,76 @@ class OffPolicyLearner(WindowedLearner):
             self._factors.prepare_window_end({self.config.n * self.config.memory, self._learn_rows}, self.n_sub,
                                              self._rows.count)
         self._note_row_cost(float(np.sum(self.Q * self._rows.Ixx[self._rows.last])))
-        if self._fit is None and self.config.eager and not last and self._rows.count >= self._unknowns:
+        if (self._fit is None and self.config.eager and not self._withdrawn_in_window and not last
+                and self._rows.count >= self._unknowns):
             events = self._solve(t, self._learn_rows, early=True)
             if events:
                 return events, True
         if self._fit is not None:
             K_eval, z = self._fit
-            row = np.array([self._rows.last])
             S = self._rows
-            A_row = np.concatenate((S.phi_start[row] - S.phi_end[row],
-                                    2.0 * (self.R @ (S.Iux[row[0]] + K_eval @ S.Ixx[row[0]])).reshape(1, -1)), axis=1)
-            psi = float(np.sum((self.Q + K_eval.T @ self.R @ K_eval) * S.Ixx[row[0]]))
-            eps = float(psi - A_row[0] @ z)
+            row = S.last
+            eps, psi = self._row_residual(row, K_eval, z)
             sigma = self.data_noise_std
             spread = 0.0
             if sigma > 0:  # the boundary states' noise: σ |∇V(y)| = σ |2 P y| each
                 P = self.basis.to_matrix(z[: self.L])
-                spread = sigma * float(np.linalg.norm(2.0 * np.stack((S.x_start[row[0]], S.x_end[row[0]])) @ P))
+                spread = sigma * float(np.linalg.norm(2.0 * np.stack((S.x_start[row], S.x_end[row])) @ P))
             if self._detector.update(eps, psi, spread):
+                withdrawal = self._withdraw_if_extrapolated(t, abs(eps)) if self._on_probation else None
+                if withdrawal is not None:
+                    return [withdrawal], True
                 return [self._restart(t, self._detector.reason(), abs(eps), self._detector.last_ratio,
                                       keep=self._detector.above)], True
+            if self._detector.above == 0:
+                self._predicted_one()
         if last:
+            self._withdrawn_in_window = False  # (no early fit in the window that follows a withdrawal)
             return self._decide(t), False
         self._rows.open(new_window=False, x_start=x, phi_start=phi)
         return [], False
+
+    def _row_residual(self, row: int, K_eval: np.ndarray, z: np.ndarray) -> tuple[float, float]:
+        """``(ε_l, Ψ̂_l)`` of one committed row for the evaluation ``z = [W; vec K']`` of ``K_eval``."""
+        S = self._rows
+        A_row = np.concatenate((S.phi_start[row] - S.phi_end[row],
+                                2.0 * (self.R @ (S.Iux[row] + K_eval @ S.Ixx[row])).ravel()))
+        psi = float(np.sum((self.Q + K_eval.T @ self.R @ K_eval) * S.Ixx[row]))
+        return float(psi - A_row @ z), psi
+
+    def _withdraw_if_extrapolated(self, t: float, residual: float) -> LearnerEvent | None:
+        """A detection while the newest update is on probation (windowing module): solve the evaluation
+        of ``K_eval`` on every row since the (re)start, the revealing ones included (one solve). If it
+        meets the rank condition and fits the revealing rows to ``δ2``, withdraw the update and return
+        the event; else None (a change: the caller restarts)."""
+        c, S = self.config, self._rows
+        K_eval, _ = self._fit
+        rows = min(S.count, self._learn_rows)
+        idx = S.indices(rows)
+        A, b = self._equations(K_eval, idx)
+        fit = solve(A, b, rows=rows)
+        if (fit.rank < A.shape[1] or fit.cond_over(c.cond_max) or not np.all(np.isfinite(fit.W))
+                or lapack.dpotrf(self.basis.to_matrix(fit.W[: self.L]))[1] != 0):
+            return None
+        def ratios(z: np.ndarray, rows_: range) -> np.ndarray:
+            out = []
+            for row in rows_:
+                eps, psi = self._row_residual(row, K_eval, z)
+                out.append(abs(eps) / max(psi + c.noise_floor, np.finfo(float).tiny))
+            return np.array(out)
+
+        revealing = S.ptr - self._detector.above
+        verdict = self._pooled_verdict(ratios(fit.W, range(revealing, S.ptr)),
+                                       ratios(self._fit[1], range(S.ptr - rows, revealing)),
+                                       ratios(fit.W, range(S.ptr - rows, revealing)), c.delta2)
+        if verdict is None:
+            return None
+        reason = self._withdrawal_reason(self._detector.reason(), verdict, rows)
+        self._fit, self.weights, self._K = self._before_update
+        self._withdrawn()
+        self._withdrawn_in_window = True
+        self._detector.new_estimate()
+        return self._event(t, WITHDRAWN, reason, residual, self._detector.last_ratio, fit.cond)
 
     def _restart(self, t: float, reason: str, residual: float, normalized: float, keep: int = 0) -> LearnerEvent:
         """Back to ``K0``; the ``keep`` newest rows (those that revealed the change) stay."""
@@ -305,6 +353,7 @@ class OffPolicyLearner(WindowedLearner):
                               S.window[S.ptr - S.count : S.ptr])
         self._K = self.K0.copy()
         self._fit = None
+        self._withdrawn_in_window = False
         self._detector.new_estimate()
         self._episode_restart(t)
         return self._event(t, RESTART, reason, residual, normalized, float("nan"))
@@ -373,6 +422,7 @@ class OffPolicyLearner(WindowedLearner):
             return [event] + ([] if stalled is None else [stalled])
         K_eval, z, K_next, fit = accepted
         cond = fit.cond
+        self._before_update = (self._fit, self.weights, self._K)  # (a withdrawal returns to them)
         self._fit = (K_eval.copy(), z.copy())
         self.weights = z[: self.L].copy()
         self._K = K_next.copy()

@@ -33,6 +33,10 @@ def _norm(a: np.ndarray) -> float:
 
 #: Samples this close to a boundary (s) count as on it (guards float rounding of k * dt).
 TIME_TOLERANCE = 1e-7
+#: A pooled fit (a detection on probation) may fit the older rows this much worse than the estimate did
+#: (rms of ``|ε_l| / Ψ̂_l``), plus :data:`POOLED_FLOOR`, and still describe one plant.
+POOLED_RISE_MAX = 10.0
+POOLED_FLOOR = 1e-6
 #: Windows of rows a learner fits on while it has no estimate since its (re)start (early fits and
 #: the window fits until the first accepted update): slow modes need a longer span of data.
 LEARN_WINDOWS = 4
@@ -77,6 +81,8 @@ class WindowedLearner(ABC):
         self._stall_said = False
         self._q_rate_max = 0.0        # largest x'Qx rate of the rows since the (re)start
         self.stalled_reason = ""      # non-empty while the learner has said it cannot learn
+        self._predicted: int | None = None  # sub-intervals the newest update's estimate has predicted
+        self._before_accepted: tuple = (None, float("nan"), True)  # episode state before that update
 
     # ------------------------------------------------------------------ public
     @property
@@ -191,6 +197,7 @@ class WindowedLearner(ABC):
         self._stall_said = False
         self.stalled_reason = ""
         self._q_rate_max = 0.0
+        self._probation_end()
         self.probing.restart(t)
 
     def _refit_on_every_row(self, used: int, available: int) -> bool:
@@ -210,6 +217,8 @@ class WindowedLearner(ABC):
         """An update was accepted with gain ``K``; the episode ends when it repeats the last one."""
         self._refused_in_row = 0
         self.stalled_reason = ""
+        self._before_accepted = (self._last_accepted_gain, self._last_accepted_t, self.learning)
+        self._probation_start()
         previous = self._last_accepted_gain
         self._last_accepted_gain = None if K is None else K  # (the learners never change a gain in place)
         self._last_accepted_t = float(t)
@@ -217,6 +226,63 @@ class WindowedLearner(ABC):
                          and _norm(K - previous) <= self.converge_tol * _norm(K)):
             self.learning = False
             self.probing.switch_off(t)
+
+    # ------------------------------------------------- an update on probation
+    # An accepted update's estimate was fitted on rows of the policies before it; its own policy
+    # leads the state elsewhere. Until the estimate has predicted one window of sub-intervals
+    # (``n_sub``) under that policy, a detection is checked against the rows before it is called a
+    # change: if one value of the evaluated policy fits every row since the (re)start, those that
+    # revealed the residual included, the dynamics have not changed and the fit extrapolated (a
+    # poorly excited direction, or a nonlinear plant's value outside the region it was fitted on):
+    # the update is withdrawn (back to the estimate and gain before it, every row kept). If no value
+    # fits them all, it is a change: restart. A confirmed or older estimate restarts at once.
+    def _probation_start(self) -> None:
+        """An update was accepted: its estimate has predicted nothing yet."""
+        self._predicted = 0
+
+    def _probation_end(self) -> None:
+        """A restart or a withdrawal: no update is on probation."""
+        self._predicted = None
+
+    def _predicted_one(self) -> None:
+        """A sub-interval under the current estimate stayed below the detection threshold."""
+        if self._predicted is not None:
+            self._predicted += 1
+
+    @property
+    def _on_probation(self) -> bool:
+        """True while the newest update's estimate has predicted fewer than ``n_sub`` sub-intervals."""
+        return self._predicted is not None and self._predicted < self.n_sub
+
+    def _pooled_verdict(self, revealing: np.ndarray, before: np.ndarray, pooled: np.ndarray,
+                        delta2: float) -> str | None:
+        """The pooled fit's test (a predictive Chow test on the normalized residuals
+        ``r_l = |ε_l| / Ψ̂_l``): ``revealing`` under the pooled value, and the older rows under the
+        estimate on probation (``before``) and under the pooled value (``pooled``).
+
+        One plant: the pooled value fits the revealing rows to ``δ2`` and the older rows as well as
+        the estimate did, ``rms(pooled) <= POOLED_RISE_MAX · rms(before) + POOLED_FLOOR``. With exact
+        data of a changed linear plant the estimate fits its rows to 1e-8 and a value that also fits
+        rows of the new dynamics cannot. Returns the measured figures (a withdrawal) or None (a change).
+        """
+        worst = float(np.max(revealing)) if revealing.size else 0.0
+        rms_before = float(np.sqrt(np.mean(before ** 2))) if before.size else 0.0
+        rms_pooled = float(np.sqrt(np.mean(pooled ** 2))) if pooled.size else 0.0
+        if not (worst <= delta2 and rms_pooled <= POOLED_RISE_MAX * rms_before + POOLED_FLOOR):
+            return None
+        return (f"those that revealed it to |eps_l|/Psi_l <= {worst:.3g} (<= delta2 = {delta2:g}) and the older rows "
+                f"to rms {rms_pooled:.3g} (the update's estimate: {rms_before:.3g})")
+
+    def _withdrawal_reason(self, detection: str, verdict: str, rows: int) -> str:
+        return (f"update withdrawn after {self._predicted} predicted sub-interval(s): {detection}; one value fits "
+                f"every row since the (re)start ({rows}), {verdict}: the fit extrapolated, the plant did not "
+                "change; back to the estimate and gain before it, rows kept")
+
+    def _withdrawn(self) -> None:
+        """Bookkeeping of a withdrawal: the episode is as it was before the update."""
+        self._probation_end()
+        # (probing an ended episode switched off comes back on at the next refusal for excitation)
+        self._last_accepted_gain, self._last_accepted_t, self.learning = self._before_accepted
 
     def _halted(self, t: float) -> None:
         """Policy iteration converged (halt): the episode ends."""

@@ -1,0 +1,72 @@
+"""An update on probation (gpi_ros.core.windowing): a detection right after an update is a change only
+if no single value fits the rows before it and those that revealed it.
+
+- On the Duffing chain the first early fit of GPI (polynomial basis) does not predict the data of its
+  own policy (|eps_l|/Psi_l 0.067 > delta2 at 16.9 s), while one value of the evaluated policy fits
+  every row since the start to 1e-3: the update is withdrawn (back to the weights before it, every
+  row kept), not a restart. Before the rule this was a restart at 16.9 s.
+- On a linear plant damaged 0.05-0.1 s after an update the same check finds no value that fits the
+  old rows and the revealing ones: a restart, as without probation, within the same delay.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from gpi_ros.core.events import RESTART, UPDATE, WITHDRAWN
+from gpi_ros.core.gpi import GpiLearner
+from gpi_ros.core.offpolicy import OffPolicyLearner
+from gpi_ros.core.runner import simulate
+from gpi_ros.core.scenario import build_controller, parse_scenario
+
+SUITE = Path(__file__).resolve().parents[1] / "config" / "suite"
+
+
+def _run(name: str, controller: str, **changes):
+    data = yaml.safe_load((SUITE / f"{name}.yaml").read_text())
+    data = dict(data, controllers={controller: data["controllers"][controller]}, **changes)
+    scenario = parse_scenario(data)
+    return simulate(scenario, build_controller(scenario.controller(controller), scenario), name=controller)
+
+
+def test_an_early_fit_that_extrapolated_on_the_duffing_chain_is_withdrawn_not_a_restart():
+    traj = _run("duffing", "gpi", duration=20.0, events=[])
+    decisions = [e for e in traj.events if e.kind in (UPDATE, RESTART, WITHDRAWN)]
+    assert not [e for e in decisions if e.kind == RESTART], [(e.t, e.kind, e.reason) for e in decisions]
+    first = next(i for i, e in enumerate(decisions) if e.kind == WITHDRAWN)
+    withdrawn, update = decisions[first], decisions[first - 1]
+    assert update.kind == UPDATE and update.reason.startswith("early fit")
+    assert withdrawn.t - update.t < 2.0
+    assert "one value fits every row since the (re)start" in withdrawn.reason
+    assert withdrawn.residual_normalized > 0.05  # what the detector saw: above delta2
+    # back to the weights in force before the update (the start's W0: no earlier update)
+    before = [e for e in traj.events if e.t < update.t]
+    assert np.array_equal(withdrawn.weights, before[-1].weights)
+    assert not np.array_equal(withdrawn.weights, update.weights)
+
+
+@pytest.mark.parametrize("learner_type, cls, damage_at", [("gpi", GpiLearner, 0.8), ("offpolicy", OffPolicyLearner, 1.3)])
+def test_a_damage_right_after_an_update_is_a_restart(monkeypatch, learner_type, cls, damage_at):
+    # the paper's plant, k3 30 -> 0.3 N/m (no state reset) 0.05-0.1 s after the first early fit
+    # (gpi at 0.75 s, offpolicy at 1.2 s): the update is on probation when the damage shows
+    checks = []
+    original = cls._withdraw_if_extrapolated
+
+    def recorded(self, t, residual):
+        result = original(self, t, residual)
+        checks.append((t, result))
+        return result
+
+    monkeypatch.setattr(cls, "_withdraw_if_extrapolated", recorded)
+    traj = _run("paper", learner_type, duration=4.0, events=[{"t": damage_at, "set": {"k3": 0.3}}])
+    updates = [e.t for e in traj.events if e.kind == UPDATE]
+    assert updates and updates[0] < damage_at < updates[0] + 0.15
+    assert not [e for e in traj.events if e.kind == WITHDRAWN]
+    restarts = [e.t for e in traj.events if e.kind == RESTART]
+    assert restarts and damage_at < restarts[0] <= damage_at + 1.0
+    # the check ran at that detection (the update was on probation) and found no value for all rows
+    assert checks and checks[0][0] == restarts[0] and checks[0][1] is None
