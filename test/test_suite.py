@@ -205,11 +205,13 @@ def test_model_free_defaults_find_the_duffing_chains_local_gain_in_the_files_pha
     for i, (err, stable) in enumerate(zip(c["gain_error"], c["stable"])):
         assert stable and err <= 0.01, f"phase {i}: gain error {err:.3g}, stable {stable}"
     assert c["detection_delay_s"][0] is not None and c["detection_delay_s"][0] <= 1.0
-    # the damaged phase restarts once, at the damage: its early fits that did not hold are withdrawn
-    # (an update on probation, test/test_withdrawal.py); the first phase still restarts where one value
-    # does not fit the rows (docs/suite.md: before withdrawals gpi 2 / 2, offpolicy 3 / 6)
-    assert c["restarts"][1] == 1 and c["withdrawn"][1] >= 1
-    assert c["restarts"][0] <= {"gpi": 1, "offpolicy": 2}[controller]
+    # early fits that did not hold where their policy led are withdrawn in both phases (an update on
+    # probation, test/test_withdrawal.py) where one value fits their rows and those since; each phase
+    # still restarts where none does (docs/suite.md; before withdrawals gpi 2 / 2, offpolicy 3 / 6,
+    # damage included)
+    assert all(w >= 1 for w in c["withdrawn"])
+    bound = {"gpi": [1, 2], "offpolicy": [2, 3]}[controller]
+    assert all(r <= b for r, b in zip(c["restarts"], bound)), c["restarts"]
     # a "cannot learn" notice after an update of the same episode says whose gain is in force (a
     # withdrawn update gives way to the one before it)
     in_force: list[float] = []

@@ -41,7 +41,7 @@ def test_an_early_fit_that_extrapolated_on_the_duffing_chain_is_withdrawn_not_a_
     withdrawn, update = decisions[first], decisions[first - 1]
     assert update.kind == UPDATE and update.reason.startswith("early fit")
     assert withdrawn.t - update.t < 2.0
-    assert "one value fits every row since the (re)start" in withdrawn.reason
+    assert "one value fits the update's rows and every row since" in withdrawn.reason
     assert withdrawn.residual_normalized > 0.05  # what the detector saw: above delta2
     # back to the weights in force before the update (the start's W0: no earlier update)
     before = [e for e in traj.events if e.t < update.t]
@@ -68,5 +68,31 @@ def test_a_damage_right_after_an_update_is_a_restart(monkeypatch, learner_type, 
     assert not [e for e in traj.events if e.kind == WITHDRAWN]
     restarts = [e.t for e in traj.events if e.kind == RESTART]
     assert restarts and damage_at < restarts[0] <= damage_at + 1.0
-    # the check ran at that detection (the update was on probation) and found no value for all rows
-    assert checks and checks[0][0] == restarts[0] and checks[0][1] is None
+    # the check ran at that detection (the update was on probation) and found no value for all rows;
+    # the restart says what the pooled fit showed
+    assert checks and checks[0][0] == restarts[0]
+    event, note = checks[0][1]
+    assert event is None and "no value fits its rows and those since" in note
+    restart = next(e for e in traj.events if e.kind == RESTART)
+    assert restart.reason.endswith(note)
+
+
+def test_a_withdrawal_counts_the_probing_cap_again():
+    # auto probing capped at 5 s per episode: on from 0 s, capped at 5 s; after a withdrawal at 4 s
+    # (ProbingSignal.rearm) the cap counts from there: still on at 8 s, capped from 9 s
+    from gpi_ros.core.probing import ProbingConfig, ProbingSignal
+
+    def signal() -> ProbingSignal:
+        s = ProbingSignal(ProbingConfig(when="auto", duration=5.0, scale="absolute", amplitude=0.1), 1)
+        s.restart(0.0)
+        assert s.switch_on(0.0, 1.0)
+        return s
+
+    plain, rearmed = signal(), signal()
+    rearmed.rearm(4.0)
+    assert plain.capped(5.0) and not plain.active(8.0)
+    assert not rearmed.capped(8.0) and rearmed.active(8.0) and rearmed.capped(9.0)
+    off = ProbingSignal(ProbingConfig(when="auto", duration=5.0, scale="absolute", amplitude=0.1), 1)
+    off.restart(0.0)
+    off.rearm(4.0)  # off at the withdrawal: the cap starts at the next switch-on
+    assert off.switch_on(20.0, 1.0) and off.active(24.0) and off.capped(25.0)

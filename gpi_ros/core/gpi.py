@@ -403,6 +403,7 @@ class GpiLearner(WindowedLearner):
         self._value_of: np.ndarray | None = None  # W is the value of μ_E with these E; None: no estimate
         self._before_update: tuple = (self.weights, self._value_of)  # estimate before the newest update
         self._withdrawn_in_window = False  # no early fit in the window that follows a withdrawal
+        self._sweep_rows = 0  # rows of the last sweep sequence
         self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor,
                                         self.config.noise_sigmas, rise=self.config.detect_rise)
         self._Rinv_Bt = self._Rinv @ self.B.T if self.B is not None else None
@@ -624,7 +625,7 @@ class GpiLearner(WindowedLearner):
                 restart = self._detect(t, row)
                 if restart is not None:
                     return [restart], True
-            elif self.config.eager and not self._withdrawn_in_window and not last and self._stats.count >= self.L:
+            elif self.config.eager and not last and self._stats.count >= self.L:
                 update = self._eager_fit(t)
                 if update is not None:
                     return [update], True
@@ -658,50 +659,48 @@ class GpiLearner(WindowedLearner):
         if sigma > 0:  # ε_l's spread from the noise of the two boundary states: σ |∇V(y)| each
             G = self.basis.gradient(np.stack((S.x_start[row], S.x_end[row])))
             spread = sigma * float(np.linalg.norm(np.einsum("kln,l->kn", G, self.weights)))
-        if not self._detector.update(eps, float(psi), spread):
-            if self._detector.above == 0:
-                self._predicted_one()
+        detected = self._detector.update(eps, float(psi), spread)
+        self._tested(below=self._detector.above == 0)
+        if not detected:
             return None
+        note = ""
         if self._on_probation:
-            withdrawal = self._withdraw_if_extrapolated(t, abs(eps))
+            withdrawal, note = self._withdraw_if_extrapolated(t, abs(eps))
             if withdrawal is not None:
                 return withdrawal
-        return self._restart(t, self._detector.reason(), abs(eps), self._detector.last_ratio, float("nan"),
+        return self._restart(t, self._detector.reason() + note, abs(eps), self._detector.last_ratio, float("nan"),
                              keep=self._detector.above)
 
-    def _withdraw_if_extrapolated(self, t: float, residual: float) -> LearnerEvent | None:
+    def _withdraw_if_extrapolated(self, t: float, residual: float) -> tuple[LearnerEvent | None, str]:
         """A detection while the newest update is on probation (windowing module): fit the value of the
-        evaluated policy ``μ_E`` on every row since the (re)start, the revealing ones included (eq. 27,
-        one solve). If it is accepted and fits the revealing rows to ``δ2``, withdraw the update and
-        return the event; else None (a change: the caller restarts)."""
+        evaluated policy ``μ_E`` on the update's rows and every row since (eq. 27, one solve). If the fit
+        is accepted and passes the pooled test, withdraw the update: ``(event, "")``; else ``(None,
+        note)`` with what the pooled fit showed, for the restart's reason (a change)."""
         c, S = self.config, self._stats
         E = self._value_of
-        rows = min(S.count, self._learn_rows)
-        factor = self._factor_of(rows)
-        system = (self._factored_rows(factor, E) if factor is not None else
-                  _System(*_gpi_rows(S, E, recent=rows, anchored=c.anchored, dd=self._dd)))
-        W, fit, problem = self._fit(system)
+        span, own, revealing = self._pooled_rows(S.ptr, S.count, self._detector.above)
+        W, fit, problem = self._fit(_System(*_gpi_rows(S, E, recent=span, anchored=c.anchored, dd=self._dd)))
         if problem:
-            return None
-        def ratios(weights: np.ndarray, rows_: range) -> np.ndarray:
-            out = []
-            for row in rows_:
-                phi_row, psi = self._row(row, E)
-                out.append(abs(psi - phi_row @ weights) / max(psi + c.noise_floor, _TINY))
-            return np.array(out)
+            return None, self._change_note(f"refused: {problem}")
 
-        revealing = S.ptr - self._detector.above
-        verdict = self._pooled_verdict(ratios(W, range(revealing, S.ptr)), ratios(self.weights, range(S.ptr - rows, revealing)),
-                                       ratios(W, range(S.ptr - rows, revealing)), c.delta2)
-        if verdict is None:
-            return None
-        reason = self._withdrawal_reason(self._detector.reason(), verdict, rows)
+        def ratios(weights: np.ndarray, rows: range) -> np.ndarray:
+            out = np.empty(len(rows))
+            for k, row in enumerate(rows):
+                phi_row, psi = self._row(row, E)
+                out[k] = abs(psi - phi_row @ weights) / max(psi + c.noise_floor, _TINY)
+            return out
+
+        one_plant, figures = self._pooled_verdict(ratios(W, revealing), ratios(self.weights, own), ratios(W, own),
+                                                  self._detector.last_threshold)
+        if not one_plant:
+            return None, self._change_note(figures)
+        reason = self._withdrawal_reason(self._detector.reason(), figures, span)
         self.weights, self._value_of = self._before_update
-        self._withdrawn()
+        self._withdrawn(t)
         self._withdrawn_in_window = True
         self._detector.new_estimate()
         self._set_gain()
-        return self._event(t, WITHDRAWN, reason, residual, self._detector.last_ratio, fit.cond)
+        return self._event(t, WITHDRAWN, reason, residual, self._detector.last_ratio, fit.cond), ""
 
     def _restart(self, t: float, reason: str, residual: float, normalized: float, cond: float,
                  keep: int = 0) -> LearnerEvent:
@@ -797,6 +796,7 @@ class GpiLearner(WindowedLearner):
         sweeps = 0
         excitation = False
         self._last_fit = None
+        self._sweep_rows = min(recent, self._stats.count)  # (the rows an accepted update was fitted on)
         parts = None
         factor = self._factor_of(recent)
         for sweep in range(c.sweeps):
@@ -838,6 +838,7 @@ class GpiLearner(WindowedLearner):
         self._detector.new_estimate()
         self._set_gain()
         self._accepted(t, self._K)
+        self._probation_start(self._sweep_rows)
         note = f"; sweeps stopped: {problem}" if problem else ""
         return self._event(t, UPDATE, f"{prefix}fitted {sweeps} sweep(s), cond(Phi) = {cond:.3g}{note}", r,
                            normalized, cond, sweeps=sweeps)

@@ -180,6 +180,7 @@ class OffPolicyLearner(WindowedLearner):
         self._fit: tuple[np.ndarray, np.ndarray] | None = None  # (K evaluated, z) of the last accepted fit
         self._before_update: tuple = (self._fit, self.weights, self._K)  # estimate before the newest update
         self._withdrawn_in_window = False  # no early fit in the window that follows a withdrawal
+        self._iterate_rows = 0  # rows of the last Kleinman iteration
         self._lead_solve = True  # (bench/core.py times the same fits with False: each iteration's full QR)
         self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor,
                                         self.config.noise_sigmas, rise=self.config.detect_rise)
@@ -273,7 +274,7 @@ class OffPolicyLearner(WindowedLearner):
             self._factors.prepare_window_end({self.config.n * self.config.memory, self._learn_rows}, self.n_sub,
                                              self._rows.count)
         self._note_row_cost(float(np.sum(self.Q * self._rows.Ixx[self._rows.last])))
-        if (self._fit is None and self.config.eager and not self._withdrawn_in_window and not last
+        if (self._fit is None and self.config.eager and not last
                 and self._rows.count >= self._unknowns):
             events = self._solve(t, self._learn_rows, early=True)
             if events:
@@ -288,14 +289,16 @@ class OffPolicyLearner(WindowedLearner):
             if sigma > 0:  # the boundary states' noise: σ |∇V(y)| = σ |2 P y| each
                 P = self.basis.to_matrix(z[: self.L])
                 spread = sigma * float(np.linalg.norm(2.0 * np.stack((S.x_start[row], S.x_end[row])) @ P))
-            if self._detector.update(eps, psi, spread):
-                withdrawal = self._withdraw_if_extrapolated(t, abs(eps)) if self._on_probation else None
-                if withdrawal is not None:
-                    return [withdrawal], True
-                return [self._restart(t, self._detector.reason(), abs(eps), self._detector.last_ratio,
+            detected = self._detector.update(eps, psi, spread)
+            self._tested(below=self._detector.above == 0)
+            if detected:
+                note = ""
+                if self._on_probation:
+                    withdrawal, note = self._withdraw_if_extrapolated(t, abs(eps))
+                    if withdrawal is not None:
+                        return [withdrawal], True
+                return [self._restart(t, self._detector.reason() + note, abs(eps), self._detector.last_ratio,
                                       keep=self._detector.above)], True
-            if self._detector.above == 0:
-                self._predicted_one()
         if last:
             self._withdrawn_in_window = False  # (no early fit in the window that follows a withdrawal)
             return self._decide(t), False
@@ -310,39 +313,38 @@ class OffPolicyLearner(WindowedLearner):
         psi = float(np.sum((self.Q + K_eval.T @ self.R @ K_eval) * S.Ixx[row]))
         return float(psi - A_row @ z), psi
 
-    def _withdraw_if_extrapolated(self, t: float, residual: float) -> LearnerEvent | None:
+    def _withdraw_if_extrapolated(self, t: float, residual: float) -> tuple[LearnerEvent | None, str]:
         """A detection while the newest update is on probation (windowing module): solve the evaluation
-        of ``K_eval`` on every row since the (re)start, the revealing ones included (one solve). If it
-        meets the rank condition and fits the revealing rows to ``δ2``, withdraw the update and return
-        the event; else None (a change: the caller restarts)."""
+        of ``K_eval`` on the update's rows and every row since (one solve). If it meets the rank
+        condition, its value is positive definite and it passes the pooled test, withdraw the update:
+        ``(event, "")``; else ``(None, note)`` with what the pooled fit showed (a change)."""
         c, S = self.config, self._rows
-        K_eval, _ = self._fit
-        rows = min(S.count, self._learn_rows)
-        idx = S.indices(rows)
-        A, b = self._equations(K_eval, idx)
-        fit = solve(A, b, rows=rows)
-        if (fit.rank < A.shape[1] or fit.cond_over(c.cond_max) or not np.all(np.isfinite(fit.W))
-                or lapack.dpotrf(self.basis.to_matrix(fit.W[: self.L]))[1] != 0):
-            return None
-        def ratios(z: np.ndarray, rows_: range) -> np.ndarray:
-            out = []
-            for row in rows_:
-                eps, psi = self._row_residual(row, K_eval, z)
-                out.append(abs(eps) / max(psi + c.noise_floor, np.finfo(float).tiny))
-            return np.array(out)
+        K_eval, z_update = self._fit
+        span, own, revealing = self._pooled_rows(S.ptr, S.count, self._detector.above)
+        A, b = self._equations(K_eval, S.indices(span))
+        fit = solve(A, b, rows=span)
+        if fit.rank < A.shape[1] or fit.cond_over(c.cond_max):
+            return None, self._change_note(f"refused: {describe_cond('cond', fit)} > cond_max = {c.cond_max:g}")
+        if not np.all(np.isfinite(fit.W)) or lapack.dpotrf(self.basis.to_matrix(fit.W[: self.L]))[1] != 0:
+            return None, self._change_note(f"refused: {_NOT_PD}")
 
-        revealing = S.ptr - self._detector.above
-        verdict = self._pooled_verdict(ratios(fit.W, range(revealing, S.ptr)),
-                                       ratios(self._fit[1], range(S.ptr - rows, revealing)),
-                                       ratios(fit.W, range(S.ptr - rows, revealing)), c.delta2)
-        if verdict is None:
-            return None
-        reason = self._withdrawal_reason(self._detector.reason(), verdict, rows)
+        def ratios(z: np.ndarray, rows: range) -> np.ndarray:
+            out = np.empty(len(rows))
+            for k, row in enumerate(rows):
+                eps, psi = self._row_residual(row, K_eval, z)
+                out[k] = abs(eps) / max(psi + c.noise_floor, np.finfo(float).tiny)
+            return out
+
+        one_plant, figures = self._pooled_verdict(ratios(fit.W, revealing), ratios(z_update, own),
+                                                  ratios(fit.W, own), self._detector.last_threshold)
+        if not one_plant:
+            return None, self._change_note(figures)
+        reason = self._withdrawal_reason(self._detector.reason(), figures, span)
         self._fit, self.weights, self._K = self._before_update
-        self._withdrawn()
+        self._withdrawn(t)
         self._withdrawn_in_window = True
         self._detector.new_estimate()
-        return self._event(t, WITHDRAWN, reason, residual, self._detector.last_ratio, fit.cond)
+        return self._event(t, WITHDRAWN, reason, residual, self._detector.last_ratio, fit.cond), ""
 
     def _restart(self, t: float, reason: str, residual: float, normalized: float, keep: int = 0) -> LearnerEvent:
         """Back to ``K0``; the ``keep`` newest rows (those that revealed the change) stay."""
@@ -429,6 +431,7 @@ class OffPolicyLearner(WindowedLearner):
         self.iteration += 1
         self._detector.new_estimate()
         self._accepted(t, self._K)
+        self._probation_start(self._iterate_rows)
         note = f"; stopped: {problem}" if problem else ""
         prefix = f"early fit on {min(self._rows.count, recent)} rows: " if early else ""
         return [self._event(t, UPDATE, f"{prefix}{iterations} policy iteration(s), cond = {cond:.3g}{note}",
@@ -448,6 +451,7 @@ class OffPolicyLearner(WindowedLearner):
         iterations = 0
         excitation = False
         rows = idx.stop - idx.start if isinstance(idx, slice) else len(idx)
+        self._iterate_rows = rows  # (the rows an accepted update was fitted on)
         factor = self._factor_of(rows) if isinstance(idx, slice) and idx.stop == self._rows.ptr else None
         R = None if factor is None else factor.R
         lead_inverse = None

@@ -214,6 +214,13 @@ class ProbingSignal:
         """Current amplitude in input units (peak per sine, or standard deviation)."""
         return self._amplitude
 
+    def rearm(self, t: float) -> None:
+        """``auto``: a new attempt within the learning episode (an update was withdrawn: its fit did not
+        hold where its policy leads): the cap counts again from ``t`` if probing is on, else from the
+        next switch-on."""
+        if self.auto:
+            self._first_on = float(t) if self._on else None
+
     def switch_off(self, t: float) -> None:
         """``auto``: the learner has converged: stop probing."""
         if self.auto:

@@ -35,7 +35,7 @@ def _norm(a: np.ndarray) -> float:
 TIME_TOLERANCE = 1e-7
 #: A pooled fit (a detection on probation) may fit the older rows this much worse than the estimate did
 #: (rms of ``|ε_l| / Ψ̂_l``), plus :data:`POOLED_FLOOR`, and still describe one plant.
-POOLED_RISE_MAX = 10.0
+POOLED_RISE_MAX = 1000.0
 POOLED_FLOOR = 1e-6
 #: Windows of rows a learner fits on while it has no estimate since its (re)start (early fits and
 #: the window fits until the first accepted update): slow modes need a longer span of data.
@@ -82,6 +82,8 @@ class WindowedLearner(ABC):
         self._q_rate_max = 0.0        # largest x'Qx rate of the rows since the (re)start
         self.stalled_reason = ""      # non-empty while the learner has said it cannot learn
         self._predicted: int | None = None  # sub-intervals the newest update's estimate has predicted
+        self._rows_after_update = 0   # rows committed since that update
+        self._rows_fitted = 0         # rows it was fitted on
         self._before_accepted: tuple = (None, float("nan"), True)  # episode state before that update
 
     # ------------------------------------------------------------------ public
@@ -218,7 +220,6 @@ class WindowedLearner(ABC):
         self._refused_in_row = 0
         self.stalled_reason = ""
         self._before_accepted = (self._last_accepted_gain, self._last_accepted_t, self.learning)
-        self._probation_start()
         previous = self._last_accepted_gain
         self._last_accepted_gain = None if K is None else K  # (the learners never change a gain in place)
         self._last_accepted_t = float(t)
@@ -230,57 +231,79 @@ class WindowedLearner(ABC):
     # ------------------------------------------------- an update on probation
     # An accepted update's estimate was fitted on rows of the policies before it; its own policy
     # leads the state elsewhere. Until the estimate has predicted one window of sub-intervals
-    # (``n_sub``) under that policy, a detection is checked against the rows before it is called a
-    # change: if one value of the evaluated policy fits every row since the (re)start, those that
-    # revealed the residual included, the dynamics have not changed and the fit extrapolated (a
-    # poorly excited direction, or a nonlinear plant's value outside the region it was fitted on):
-    # the update is withdrawn (back to the estimate and gain before it, every row kept). If no value
-    # fits them all, it is a change: restart. A confirmed or older estimate restarts at once.
-    def _probation_start(self) -> None:
-        """An update was accepted: its estimate has predicted nothing yet."""
+    # (``n_sub``) under that policy, a detection is checked before it is called a change: the value
+    # of the evaluated policy is fitted again on the rows the update was fitted on and every row
+    # since, the revealing ones included (the pooled fit). If it fits the revealing rows to ``δ2``
+    # and the update's own rows about as well as the update did (a predictive Chow test), the
+    # dynamics have not changed and the fit extrapolated (a poorly excited direction, or a nonlinear
+    # plant's value outside the region it was fitted on): the update is withdrawn (back to the
+    # estimate and gain before it, every row kept). Otherwise it is a change: restart. An estimate
+    # past its probation restarts at once.
+    def _probation_start(self, rows_fitted: int) -> None:
+        """An update fitted on the ``rows_fitted`` newest rows was accepted: it has predicted nothing yet."""
         self._predicted = 0
+        self._rows_after_update = 0
+        self._rows_fitted = int(rows_fitted)
 
     def _probation_end(self) -> None:
         """A restart or a withdrawal: no update is on probation."""
         self._predicted = None
 
-    def _predicted_one(self) -> None:
-        """A sub-interval under the current estimate stayed below the detection threshold."""
+    def _tested(self, below: bool) -> None:
+        """A committed row was tested under the current estimate (``below``: under the threshold)."""
         if self._predicted is not None:
-            self._predicted += 1
+            self._rows_after_update += 1
+            self._predicted += int(below)
 
     @property
     def _on_probation(self) -> bool:
         """True while the newest update's estimate has predicted fewer than ``n_sub`` sub-intervals."""
         return self._predicted is not None and self._predicted < self.n_sub
 
-    def _pooled_verdict(self, revealing: np.ndarray, before: np.ndarray, pooled: np.ndarray,
-                        delta2: float) -> str | None:
-        """The pooled fit's test (a predictive Chow test on the normalized residuals
-        ``r_l = |ε_l| / Ψ̂_l``): ``revealing`` under the pooled value, and the older rows under the
-        estimate on probation (``before``) and under the pooled value (``pooled``).
+    def _pooled_rows(self, ptr: int, count: int, revealing: int) -> tuple[int, range, range]:
+        """``(span, own, revealing)``: the newest ``span`` rows the pooled fit uses (the update's own
+        rows and every row since), the update's own rows and the ``revealing`` newest ones, as
+        indices of a :class:`RowBuffer` whose committed rows end at ``ptr``."""
+        after = min(self._rows_after_update, count)
+        span = min(count, self._rows_fitted + after)
+        return span, range(ptr - span, ptr - after), range(ptr - revealing, ptr)
 
-        One plant: the pooled value fits the revealing rows to ``δ2`` and the older rows as well as
-        the estimate did, ``rms(pooled) <= POOLED_RISE_MAX · rms(before) + POOLED_FLOOR``. With exact
-        data of a changed linear plant the estimate fits its rows to 1e-8 and a value that also fits
-        rows of the new dynamics cannot. Returns the measured figures (a withdrawal) or None (a change).
+    def _pooled_verdict(self, revealing: np.ndarray, before: np.ndarray, pooled: np.ndarray,
+                        threshold: float) -> tuple[bool, str]:
+        """The pooled fit's test on the normalized residuals ``r_l = |ε_l| / Ψ̂_l``: ``revealing``
+        under the pooled value; the update's own rows under the update's estimate (``before``) and
+        under the pooled value (``pooled``); ``threshold``: the detector's, the one the revealing
+        rows exceeded (``δ2``, or lower by the rise rule).
+
+        One plant: the pooled value brings the revealing rows below that threshold and fits the
+        update's rows about as well as the update did, ``rms(pooled) <= POOLED_RISE_MAX · rms(before)
+        + POOLED_FLOOR``. With exact data of a changed linear plant the update fits its rows to
+        ~1e-9 and a value that also fits rows of the new dynamics cannot (1e-3 and more). Returns
+        ``(one plant?, the figures in words)``.
         """
         worst = float(np.max(revealing)) if revealing.size else 0.0
         rms_before = float(np.sqrt(np.mean(before ** 2))) if before.size else 0.0
         rms_pooled = float(np.sqrt(np.mean(pooled ** 2))) if pooled.size else 0.0
-        if not (worst <= delta2 and rms_pooled <= POOLED_RISE_MAX * rms_before + POOLED_FLOOR):
-            return None
-        return (f"those that revealed it to |eps_l|/Psi_l <= {worst:.3g} (<= delta2 = {delta2:g}) and the older rows "
-                f"to rms {rms_pooled:.3g} (the update's estimate: {rms_before:.3g})")
+        one_plant = worst <= threshold and rms_pooled <= POOLED_RISE_MAX * rms_before + POOLED_FLOOR
+        return one_plant, (f"the revealing rows to |eps_l|/Psi_l <= {worst:.3g} (the detection's threshold: "
+                           f"{threshold:.3g}) and the update's {before.size} rows to rms {rms_pooled:.3g} (the "
+                           f"update's own: {rms_before:.3g})")
 
-    def _withdrawal_reason(self, detection: str, verdict: str, rows: int) -> str:
+    def _withdrawal_reason(self, detection: str, figures: str, rows: int) -> str:
         return (f"update withdrawn after {self._predicted} predicted sub-interval(s): {detection}; one value fits "
-                f"every row since the (re)start ({rows}), {verdict}: the fit extrapolated, the plant did not "
-                "change; back to the estimate and gain before it, rows kept")
+                f"the update's rows and every row since ({rows}), {figures}: the fit extrapolated, the plant did "
+                "not change; back to the estimate and gain before it, rows kept")
 
-    def _withdrawn(self) -> None:
-        """Bookkeeping of a withdrawal: the episode is as it was before the update."""
+    @staticmethod
+    def _change_note(figures: str) -> str:
+        """What the pooled fit of a detection on probation showed when it was a change."""
+        return f"; the update was on probation, and no value fits its rows and those since: pooled fit {figures}"
+
+    def _withdrawn(self, t: float) -> None:
+        """Bookkeeping of a withdrawal: the episode is as it was before the update, and the probing cap
+        counts again from ``t`` (:meth:`ProbingSignal.rearm`: a new attempt, as after a restart)."""
         self._probation_end()
+        self.probing.rearm(t)
         # (probing an ended episode switched off comes back on at the next refusal for excitation)
         self._last_accepted_gain, self._last_accepted_t, self.learning = self._before_accepted
 
