@@ -233,12 +233,13 @@ class WindowedLearner(ABC):
     # leads the state elsewhere. Until the estimate has predicted one window of sub-intervals
     # (``n_sub``) under that policy, a detection is checked before it is called a change: the value
     # of the evaluated policy is fitted again on the rows the update was fitted on and every row
-    # since, the revealing ones included (the pooled fit). If it fits the revealing rows to ``δ2``
-    # and the update's own rows about as well as the update did (a predictive Chow test), the
+    # since, the revealing ones included (the pooled fit). If it brings the revealing rows below the
+    # threshold that detected them and fits the update's own rows about as well as the update did
+    # (a predictive Chow test, :meth:`_pooled_verdict`), the
     # dynamics have not changed and the fit extrapolated (a poorly excited direction, or a nonlinear
     # plant's value outside the region it was fitted on): the update is withdrawn (back to the
-    # estimate and gain before it, every row kept). Otherwise it is a change: restart. An estimate
-    # past its probation restarts at once.
+    # estimate and gain before it, every row kept, early fits resumed, the probing cap re-armed).
+    # Otherwise it is a change: restart. An estimate past its probation restarts at once.
     def _probation_start(self, rows_fitted: int) -> None:
         """An update fitted on the ``rows_fitted`` newest rows was accepted: it has predicted nothing yet."""
         self._predicted = 0
