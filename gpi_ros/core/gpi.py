@@ -402,7 +402,6 @@ class GpiLearner(WindowedLearner):
         self.weights = self.W0.copy()          # policy weights: u = -½R⁻¹D(x)'W
         self._value_of: np.ndarray | None = None  # W is the value of μ_E with these E; None: no estimate
         self._before_update: tuple = (self.weights, self._value_of)  # estimate before the newest update
-        self._withdrawn_in_window = False  # no early fit in the window that follows a withdrawal
         self._sweep_rows = 0  # rows of the last sweep sequence
         self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor,
                                         self.config.noise_sigmas, rise=self.config.detect_rise)
@@ -630,7 +629,6 @@ class GpiLearner(WindowedLearner):
                 if update is not None:
                     return [update], True
         if last:
-            self._withdrawn_in_window = False
             events += self._decide(t)
         else:
             self._stats.open(new_window=False, x_start=x, phi_start=phi)
@@ -679,25 +677,27 @@ class GpiLearner(WindowedLearner):
         c, S = self.config, self._stats
         E = self._value_of
         span, own, revealing = self._pooled_rows(S.ptr, S.count, self._detector.above)
-        W, fit, problem = self._fit(_System(*_gpi_rows(S, E, recent=span, anchored=c.anchored, dd=self._dd)))
+        Phi, Psi = _gpi_rows(S, E, recent=span, dd=self._dd)  # one row per sub-interval, oldest first
+        if c.anchored and Psi.size:
+            groups = S.window[S.indices(span)]
+            system = _System(cumulative_by_group(Phi, groups), cumulative_by_group(Psi, groups))
+        else:
+            system = _System(Phi, Psi)
+        W, fit, problem = self._fit(system)
         if problem:
             return None, self._change_note(f"refused: {problem}")
-
-        def ratios(weights: np.ndarray, rows: range) -> np.ndarray:
-            out = np.empty(len(rows))
-            for k, row in enumerate(rows):
-                phi_row, psi = self._row(row, E)
-                out[k] = abs(psi - phi_row @ weights) / max(psi + c.noise_floor, _TINY)
-            return out
-
-        one_plant, figures = self._pooled_verdict(ratios(W, revealing), ratios(self.weights, own), ratios(W, own),
-                                                  self._detector.last_threshold)
+        denominator = np.maximum(Psi + c.noise_floor, _TINY)
+        pooled = np.abs(Psi - Phi @ W) / denominator
+        first = S.ptr - span  # (own and revealing as positions in these rows)
+        own_rows = slice(own.start - first, own.stop - first)
+        one_plant, figures = self._pooled_verdict(pooled[revealing.start - first :],
+                                                  (np.abs(Psi - Phi @ self.weights) / denominator)[own_rows],
+                                                  pooled[own_rows], self._detector.last_threshold)
         if not one_plant:
             return None, self._change_note(figures)
         reason = self._withdrawal_reason(self._detector.reason(), figures, span)
         self.weights, self._value_of = self._before_update
         self._withdrawn(t)
-        self._withdrawn_in_window = True
         self._detector.new_estimate()
         self._set_gain()
         return self._event(t, WITHDRAWN, reason, residual, self._detector.last_ratio, fit.cond), ""
@@ -712,7 +712,6 @@ class GpiLearner(WindowedLearner):
             kept = np.array([self._policy_free_row(r) for r in idx]).reshape(len(idx), self._factors.columns)
             self._factors.restart(kept, self._stats.window[self._stats.ptr - self._stats.count : self._stats.ptr])
         self._episode_restart(t)
-        self._withdrawn_in_window = False
         self.weights = self.W0.copy()
         self._value_of = None
         self._detector.new_estimate()

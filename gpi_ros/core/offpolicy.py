@@ -179,7 +179,6 @@ class OffPolicyLearner(WindowedLearner):
         self.weights = np.zeros(self.L)
         self._fit: tuple[np.ndarray, np.ndarray] | None = None  # (K evaluated, z) of the last accepted fit
         self._before_update: tuple = (self._fit, self.weights, self._K)  # estimate before the newest update
-        self._withdrawn_in_window = False  # no early fit in the window that follows a withdrawal
         self._iterate_rows = 0  # rows of the last Kleinman iteration
         self._lead_solve = True  # (bench/core.py times the same fits with False: each iteration's full QR)
         self._detector = ChangeDetector(self.config.delta2, self.config.detect_consecutive, self.config.noise_floor,
@@ -229,14 +228,18 @@ class OffPolicyLearner(WindowedLearner):
         S.Iux[S.ptr] += (U * (0.5 * dt)[:, None]).T @ (Xall[:-1] + Xall[1:])
         S.Iuu[S.ptr] += (U * dt[:, None]).T @ U
 
-    def _equations(self, K: np.ndarray, idx: slice | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Stacked equations ``A z = b`` of the rows ``idx`` for the evaluated gain ``K`` (anchored)."""
+    def _equations(self, K: np.ndarray, idx: slice | np.ndarray, anchored: bool = True
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Stacked equations ``A z = b`` of the rows ``idx`` for the evaluated gain ``K`` (``anchored``:
+        each over its window's start to its end; else one per sub-interval, as the detector's)."""
         S = self._rows
         dphi = S.phi_start[idx] - S.phi_end[idx]
         Ixx, Iux = S.Ixx[idx], S.Iux[idx]
         coupling = 2.0 * np.einsum("ij,kjn->kin", self.R, Iux + K @ Ixx).reshape(dphi.shape[0], -1)
         A = np.concatenate((dphi, coupling), axis=1)
         b = np.einsum("ij,kij->k", self.Q + K.T @ self.R @ K, Ixx)
+        if not anchored:
+            return A, b
         groups = S.window[idx]
         return cumulative_by_group(A, groups), cumulative_by_group(b, groups)
 
@@ -300,7 +303,6 @@ class OffPolicyLearner(WindowedLearner):
                 return [self._restart(t, self._detector.reason() + note, abs(eps), self._detector.last_ratio,
                                       keep=self._detector.above)], True
         if last:
-            self._withdrawn_in_window = False  # (no early fit in the window that follows a withdrawal)
             return self._decide(t), False
         self._rows.open(new_window=False, x_start=x, phi_start=phi)
         return [], False
@@ -321,28 +323,26 @@ class OffPolicyLearner(WindowedLearner):
         c, S = self.config, self._rows
         K_eval, z_update = self._fit
         span, own, revealing = self._pooled_rows(S.ptr, S.count, self._detector.above)
-        A, b = self._equations(K_eval, S.indices(span))
-        fit = solve(A, b, rows=span)
+        idx = S.indices(span)
+        A, b = self._equations(K_eval, idx, anchored=False)  # one row per sub-interval, oldest first
+        groups = S.window[idx]
+        fit = solve(cumulative_by_group(A, groups), cumulative_by_group(b, groups), rows=span)
         if fit.rank < A.shape[1] or fit.cond_over(c.cond_max):
             return None, self._change_note(f"refused: {describe_cond('cond', fit)} > cond_max = {c.cond_max:g}")
         if not np.all(np.isfinite(fit.W)) or lapack.dpotrf(self.basis.to_matrix(fit.W[: self.L]))[1] != 0:
             return None, self._change_note(f"refused: {_NOT_PD}")
-
-        def ratios(z: np.ndarray, rows: range) -> np.ndarray:
-            out = np.empty(len(rows))
-            for k, row in enumerate(rows):
-                eps, psi = self._row_residual(row, K_eval, z)
-                out[k] = abs(eps) / max(psi + c.noise_floor, np.finfo(float).tiny)
-            return out
-
-        one_plant, figures = self._pooled_verdict(ratios(fit.W, revealing), ratios(z_update, own),
-                                                  ratios(fit.W, own), self._detector.last_threshold)
+        denominator = np.maximum(b + c.noise_floor, np.finfo(float).tiny)
+        pooled = np.abs(b - A @ fit.W) / denominator
+        first = S.ptr - span  # (own and revealing as positions in these rows)
+        own_rows = slice(own.start - first, own.stop - first)
+        one_plant, figures = self._pooled_verdict(pooled[revealing.start - first :],
+                                                  (np.abs(b - A @ z_update) / denominator)[own_rows],
+                                                  pooled[own_rows], self._detector.last_threshold)
         if not one_plant:
             return None, self._change_note(figures)
         reason = self._withdrawal_reason(self._detector.reason(), figures, span)
         self._fit, self.weights, self._K = self._before_update
         self._withdrawn(t)
-        self._withdrawn_in_window = True
         self._detector.new_estimate()
         return self._event(t, WITHDRAWN, reason, residual, self._detector.last_ratio, fit.cond), ""
 
@@ -355,7 +355,6 @@ class OffPolicyLearner(WindowedLearner):
                               S.window[S.ptr - S.count : S.ptr])
         self._K = self.K0.copy()
         self._fit = None
-        self._withdrawn_in_window = False
         self._detector.new_estimate()
         self._episode_restart(t)
         return self._event(t, RESTART, reason, residual, normalized, float("nan"))
