@@ -42,7 +42,13 @@ Modes
        row equation above on every finished sub-interval whatever the input was;
        ``|ε_l| / (Ψ̂_l + noise_floor) > δ2`` on ``detect_consecutive`` sub-intervals
        in a row means the dynamics changed: restart from ``W0``. The ratio is
-       scale-free, so thresholds do not depend on the state's magnitude.
+       scale-free, so thresholds do not depend on the state's magnitude. Within one
+       window of an update (*probation*, :mod:`gpi_ros.core.windowing`) a detection is
+       first checked by a pooled fit of ``μ_E``'s value on the update's rows and every
+       row since: if one value fits them all (the revealing rows below the detection's
+       threshold, the update's rows about as well as the update did), the fit
+       extrapolated and the update is withdrawn (event ``withdrawn``: the weights before
+       it, every row kept); otherwise restart.
     2. *No test against W0*: after a restart there is no value estimate (``W0``
        only parameterizes the safe policy), so the safe policy's window is
        fitted, not tested, and leads to an update.

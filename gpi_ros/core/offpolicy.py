@@ -21,7 +21,10 @@ The stacked equations have a unique solution iff they have full column rank
 ``L + mn`` (the rank condition); the learner refuses windows whose
 ``cond`` exceeds ``cond_max``. Change detection and the safe restart are the GPI
 learner's (:mod:`gpi_ros.core.detection`): after a restart the learner returns to
-``K0`` and probes again.
+``K0`` and probes again; a detection within one window of an update is first checked by a
+pooled evaluation of ``K_eval`` on the update's rows and every row since, and withdraws the
+update instead when one value fits them all (:mod:`gpi_ros.core.windowing`, "an update on
+probation").
 """
 
 from __future__ import annotations
