@@ -5,7 +5,8 @@ change (docs/algorithm.md, rule 1b; ``_withdraw_if_extrapolated`` of the GPI and
 learners). That check runs on the learner's decision path, so its cost counts like an update's.
 This script runs the suite plants' ``gpi`` and ``offpolicy`` entries offline (the same runs as
 bench/suite.py), times every pooled test and prints one row per test: plant, learner, L, time,
-cost, withdrawn or restarted. A plant with no detection on probation prints no row.
+cost (median of repeats on copies of the learner, and the largest call), withdrawn or restarted.
+A plant with no detection on probation prints no row.
 
 Usage: OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/probation.py [--plants a,b]
 """
@@ -13,9 +14,11 @@ Usage: OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/probation.py [--plants a,b]
 from __future__ import annotations
 
 import argparse
+import copy
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from gpi_ros.core.gpi import GpiLearner
@@ -26,15 +29,28 @@ from gpi_ros.core.scenario import build_controller, parse_scenario
 SUITE = Path(__file__).resolve().parents[1] / "config" / "suite"
 
 
+#: Repeats of each pooled test on copies of the learner as it was (the run's own call is the first).
+REPEATS = 7
+
+
 def timed_checks(records: list) -> None:
-    """Wrap both learners' pooled test so that each call appends ``(L, t, seconds, withdrawn)``."""
+    """Wrap both learners' pooled test so that each call appends ``(L, t, median s, max s, withdrawn)``:
+    the run's call and ``REPEATS - 1`` more on copies of the learner taken before it (the same inputs,
+    warm caches), so that one cold or preempted call does not make the figure."""
     for cls in (GpiLearner, OffPolicyLearner):
         original = cls._withdraw_if_extrapolated
 
         def wrapped(self, t, residual, _original=original):
+            copies = [copy.deepcopy(self) for _ in range(REPEATS - 1)]
+            seconds = []
+            for learner in copies:
+                start = time.perf_counter()
+                _original(learner, t, residual)
+                seconds.append(time.perf_counter() - start)
             start = time.perf_counter()
             event, note = _original(self, t, residual)
-            records.append((self.L, t, time.perf_counter() - start, event is not None))
+            seconds.append(time.perf_counter() - start)
+            records.append((self.L, t, float(np.median(seconds)), max(seconds), event is not None))
             return event, note
 
         cls._withdraw_if_extrapolated = wrapped
@@ -47,8 +63,8 @@ def main() -> None:
     names = [n for n in args.plants.split(",") if n] or sorted(p.stem for p in SUITE.glob("*.yaml"))
     records: list = []
     timed_checks(records)
-    print("| plant | learner | L | t (s) | pooled test | outcome |")
-    print("|---|---|---|---|---|---|")
+    print(f"| plant | learner | L | t (s) | pooled test, median of {REPEATS} | largest | outcome |")
+    print("|---|---|---|---|---|---|---|")
     costs = []
     for name in names:
         data = yaml.safe_load((SUITE / f"{name}.yaml").read_text())
@@ -56,12 +72,13 @@ def main() -> None:
             done = len(records)
             scenario = parse_scenario(dict(data, controllers={learner: data["controllers"][learner]}))
             simulate(scenario, build_controller(scenario.controller(learner), scenario), name=learner)
-            for L, t, seconds, withdrawn in records[done:]:
-                costs.append(seconds)
-                print(f"| {name} | {learner} | {L} | {t:.2f} | {seconds * 1e3:.2f} ms | "
+            for L, t, median, largest, withdrawn in records[done:]:
+                costs.append((median, largest))
+                print(f"| {name} | {learner} | {L} | {t:.2f} | {median * 1e3:.2f} ms | {largest * 1e3:.2f} ms | "
                       f"{'withdrawn' if withdrawn else 'restart'} |", flush=True)
     if costs:
-        print(f"\n{len(costs)} pooled tests, largest {max(costs) * 1e3:.2f} ms")
+        print(f"\n{len(costs)} pooled tests, largest median {max(c[0] for c in costs) * 1e3:.2f} ms, "
+              f"largest single call {max(c[1] for c in costs) * 1e3:.2f} ms")
     else:
         print("\nno detection on probation")
 
