@@ -3,8 +3,9 @@ if no single value fits the rows before it and those that revealed it.
 
 - On the Duffing chain the first early fit of GPI (polynomial basis) does not predict the data of its
   own policy (|eps_l|/Psi_l 0.067 > delta2 at 16.9 s), while one value of the evaluated policy fits
-  every row since the start to 1e-3: the update is withdrawn (back to the weights before it, every
-  row kept), not a restart. Before the rule this was a restart at 16.9 s.
+  the update's rows and those since (the two revealing ones to 1e-3): the update is withdrawn (back
+  to the weights before it, every row kept), not a restart. Before the rule this was a restart at
+  16.9 s (the first restart now comes at 20.5 s, where the pooled value does not fit: docs/suite.md).
 - On a linear plant damaged 0.05-0.1 s after an update the same check finds no value that fits the
   old rows and the revealing ones: a restart, as without probation, within the same delay.
 """
@@ -34,7 +35,7 @@ def _run(name: str, controller: str, **changes):
 
 
 def test_an_early_fit_that_extrapolated_on_the_duffing_chain_is_withdrawn_not_a_restart():
-    traj = _run("duffing", "gpi", duration=20.0, events=[])
+    traj = _run("duffing", "gpi", duration=18.0, events=[])
     decisions = [e for e in traj.events if e.kind in (UPDATE, RESTART, WITHDRAWN)]
     assert not [e for e in decisions if e.kind == RESTART], [(e.t, e.kind, e.reason) for e in decisions]
     first = next(i for i, e in enumerate(decisions) if e.kind == WITHDRAWN)
