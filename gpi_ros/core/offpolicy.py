@@ -280,8 +280,7 @@ class OffPolicyLearner(WindowedLearner):
             self._factors.prepare_window_end({self.config.n * self.config.memory, self._learn_rows}, self.n_sub,
                                              self._rows.count)
         self._note_row_cost(float(np.sum(self.Q * self._rows.Ixx[self._rows.last])))
-        if (self._fit is None and self.config.eager and not last
-                and self._rows.count >= self._unknowns):
+        if self._fit is None and self.config.eager and not last and self._rows.count >= self._unknowns:
             events = self._solve(t, self._learn_rows, early=True)
             if events:
                 return events, True
