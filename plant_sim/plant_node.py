@@ -736,7 +736,7 @@ def _await_start_answers(plants: list[PlantSimNode], spin_once: Callable[[float]
     done: dict[PlantSimNode, tuple[list[str], float | None]] = {}  # answers, seconds until the last (None: timed out)
     next_note = start + WAITING_NOTE_S
     while pending and running():
-        still = []
+        still: dict[PlantSimNode, list[str]] = {}  # the plants still waiting, with the answers they have
         for plant in pending:
             with plant.lock:
                 answered = plant._answered_start()
@@ -746,13 +746,11 @@ def _await_start_answers(plants: list[PlantSimNode], spin_once: Callable[[float]
             elif waited > plant.start_answer_timeout:
                 done[plant] = (answered, None)
             else:
-                still.append(plant)
-        pending = still
+                still[plant] = answered
+        pending = list(still)
         if pending and time.monotonic() >= next_note:
             next_note += WAITING_NOTE_S
-            for plant in pending:
-                with plant.lock:
-                    answered = plant._answered_start()
+            for plant, answered in still.items():
                 plant.get_logger().info(f"sample 0 waits {time.monotonic() - start:.0f} s for its answers: "
                                         f"{len(answered)}/{plant._answers_awaited()} ({', '.join(answered) or 'none'})")
         if pending:
