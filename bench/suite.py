@@ -133,7 +133,7 @@ def format_plant(result: dict) -> str:
                  " / ".join("-" if v is None else f"{v:.3g}" for v in r["J_over_V"]),
                  " / ".join("-" if v is None else f"{v:.3g}" for v in r["optimal_cost_from_phase_start"]),
                  " / ".join(str(v) for v in r["restarts"]),
-                 " / ".join(str(v) for v in r.get("withdrawn", [0] * len(r["restarts"]))),
+                 " / ".join(str(v) for v in r["withdrawn"]),
                  " / ".join(str(v) for v in r["windows_refused"]),
                  " / ".join(f"{t:.1f} s, J {j:.3g}" if t else "0" for t, j in zip(r["probing_time_s"], r["probing_J"])),
                  f"{r['wall_s']:.1f} s"]

@@ -682,7 +682,7 @@ class GpiLearner(WindowedLearner):
         note)`` with what the pooled fit showed, for the restart's reason (a change)."""
         c, S = self.config, self._stats
         E = self._value_of
-        span, own, revealing = self._pooled_rows(S.ptr, S.count, self._detector.above)
+        span = self._pooled_span(S.count)
         Phi, Psi = _gpi_rows(S, E, recent=span, dd=self._dd)  # one row per sub-interval, oldest first
         if c.anchored and Psi.size:
             groups = S.window[S.indices(span)]
@@ -693,12 +693,9 @@ class GpiLearner(WindowedLearner):
         if problem:
             return None, self._change_note(f"refused: {problem}")
         denominator = np.maximum(Psi + c.noise_floor, _TINY)
-        pooled = np.abs(Psi - Phi @ W) / denominator
-        first = S.ptr - span  # (own and revealing as positions in these rows)
-        own_rows = slice(own.start - first, own.stop - first)
-        one_plant, figures = self._pooled_verdict(pooled[revealing.start - first :],
-                                                  (np.abs(Psi - Phi @ self.weights) / denominator)[own_rows],
-                                                  pooled[own_rows], self._detector.last_threshold)
+        one_plant, figures = self._pooled_verdict(np.abs(Psi - Phi @ W) / denominator,
+                                                  np.abs(Psi - Phi @ self.weights) / denominator,
+                                                  self._detector.above, self._detector.last_threshold)
         if not one_plant:
             return None, self._change_note(figures)
         reason = self._withdrawal_reason(self._detector.reason(), figures, span)

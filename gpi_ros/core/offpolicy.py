@@ -324,7 +324,7 @@ class OffPolicyLearner(WindowedLearner):
         ``(event, "")``; else ``(None, note)`` with what the pooled fit showed (a change)."""
         c, S = self.config, self._rows
         K_eval, z_update = self._fit
-        span, own, revealing = self._pooled_rows(S.ptr, S.count, self._detector.above)
+        span = self._pooled_span(S.count)
         idx = S.indices(span)
         A, b = self._equations(K_eval, idx, anchored=False)  # one row per sub-interval, oldest first
         groups = S.window[idx]
@@ -334,12 +334,9 @@ class OffPolicyLearner(WindowedLearner):
         if not np.all(np.isfinite(fit.W)) or lapack.dpotrf(self.basis.to_matrix(fit.W[: self.L]))[1] != 0:
             return None, self._change_note(f"refused: {_NOT_PD}")
         denominator = np.maximum(b + c.noise_floor, np.finfo(float).tiny)
-        pooled = np.abs(b - A @ fit.W) / denominator
-        first = S.ptr - span  # (own and revealing as positions in these rows)
-        own_rows = slice(own.start - first, own.stop - first)
-        one_plant, figures = self._pooled_verdict(pooled[revealing.start - first :],
-                                                  (np.abs(b - A @ z_update) / denominator)[own_rows],
-                                                  pooled[own_rows], self._detector.last_threshold)
+        one_plant, figures = self._pooled_verdict(np.abs(b - A @ fit.W) / denominator,
+                                                  np.abs(b - A @ z_update) / denominator,
+                                                  self._detector.above, self._detector.last_threshold)
         if not one_plant:
             return None, self._change_note(figures)
         reason = self._withdrawal_reason(self._detector.reason(), figures, span)

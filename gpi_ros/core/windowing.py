@@ -261,30 +261,28 @@ class WindowedLearner(ABC):
         """True while the newest update's estimate has predicted fewer than ``n_sub`` sub-intervals."""
         return self._predicted is not None and self._predicted < self.n_sub
 
-    def _pooled_rows(self, ptr: int, count: int, revealing: int) -> tuple[int, range, range]:
-        """``(span, own, revealing)``: the newest ``span`` rows the pooled fit uses (the update's own
-        rows and every row since), the update's own rows and the ``revealing`` newest ones, as
-        indices of a :class:`RowBuffer` whose committed rows end at ``ptr``."""
-        after = min(self._rows_after_update, count)
-        span = min(count, self._rows_fitted + after)
-        return span, range(ptr - span, ptr - after), range(ptr - revealing, ptr)
+    def _pooled_span(self, count: int) -> int:
+        """Rows of the pooled fit: the update's own rows and every row since (the newest of ``count``)."""
+        return min(count, self._rows_fitted + min(self._rows_after_update, count))
 
-    def _pooled_verdict(self, revealing: np.ndarray, before: np.ndarray, pooled: np.ndarray,
+    def _pooled_verdict(self, pooled: np.ndarray, update: np.ndarray, revealing: int,
                         threshold: float) -> tuple[bool, str]:
-        """The pooled fit's test on the normalized residuals ``r_l = |ε_l| / Ψ̂_l``: ``revealing``
-        under the pooled value; the update's own rows under the update's estimate (``before``) and
-        under the pooled value (``pooled``); ``threshold``: the detector's, the one the revealing
-        rows exceeded (``δ2``, or lower by the rise rule).
+        """The pooled fit's test on the normalized residuals ``r_l = |ε_l| / Ψ̂_l`` of the
+        :meth:`_pooled_span` rows, oldest first: ``pooled`` under the pooled value, ``update`` under the
+        update's estimate; the ``revealing`` newest rows exceeded ``threshold`` (the detector's: ``δ2``,
+        or lower by the rise rule).
 
         One plant: the pooled value brings the revealing rows below that threshold and fits the
-        update's rows about as well as the update did, ``rms(pooled) <= POOLED_RISE_MAX · rms(before)
-        + POOLED_FLOOR``. With exact data of a changed linear plant the update fits its rows to
-        ~1e-9 and a value that also fits rows of the new dynamics cannot (1e-3 and more). Returns
-        ``(one plant?, the figures in words)``.
+        update's own rows (those before the ones since it) about as well as the update did,
+        ``rms(pooled) <= POOLED_RISE_MAX · rms(update) + POOLED_FLOOR``. With exact data of a changed
+        linear plant the update fits its rows to ~1e-9 and a value that also fits rows of the new
+        dynamics cannot (1e-3 and more). Returns ``(one plant?, the figures in words)``.
         """
-        worst = float(np.max(revealing)) if revealing.size else 0.0
+        own = slice(0, pooled.size - min(self._rows_after_update, pooled.size))
+        worst = float(np.max(pooled[pooled.size - revealing :])) if revealing else 0.0
+        before, after = update[own], pooled[own]
         rms_before = float(np.sqrt(np.mean(before ** 2))) if before.size else 0.0
-        rms_pooled = float(np.sqrt(np.mean(pooled ** 2))) if pooled.size else 0.0
+        rms_pooled = float(np.sqrt(np.mean(after ** 2))) if after.size else 0.0
         one_plant = worst <= threshold and rms_pooled <= POOLED_RISE_MAX * rms_before + POOLED_FLOOR
         return one_plant, (f"the revealing rows to |eps_l|/Psi_l <= {worst:.3g} (the detection's threshold: "
                            f"{threshold:.3g}) and the update's {before.size} rows to rms {rms_pooled:.3g} (the "
