@@ -8,6 +8,8 @@ if no single value fits the rows before it and those that revealed it.
   16.9 s (the first restart now comes at 20.5 s, where the pooled value does not fit: docs/suite.md).
 - On a linear plant damaged 0.05-0.1 s after an update the same check finds no value that fits the
   old rows and the revealing ones: a restart, as without probation, within the same delay.
+- On the Duffing chain it can fail (a strict xfail, docs/suite.md): a damage 0.05 s after the off-policy
+  learner's first early fit since a restart is withdrawn; the rms bound does not see it there.
 """
 
 from __future__ import annotations
@@ -97,3 +99,16 @@ def test_a_withdrawal_counts_the_probing_cap_again():
     off.restart(0.0)
     off.rearm(4.0)  # off at the withdrawal: the cap starts at the next switch-on
     assert off.switch_on(20.0, 1.0) and off.active(24.0) and off.capped(25.0)
+
+
+@pytest.mark.xfail(strict=True, reason="known limit of rule 1b on a nonlinear plant (docs/suite.md, Duffing "
+                   "bullet): the pooled test's rms bound (1000 x the update's own) is set for exact linear data; "
+                   "the Duffing chain's early fits leave rms 4e-4 .. 8e-3, so a damage during the probation of the "
+                   "first update after a restart is withdrawn and re-learned from the sliding rows, not restarted")
+def test_a_damage_right_after_an_early_fit_on_the_duffing_chain_is_a_restart():
+    # offpolicy restarts (no damage) at 30.5 s and fits early at 32.25 s; k3 3 -> 0.3 N/m at 32.3 s
+    traj = _run("duffing", "offpolicy", duration=34.0, events=[{"t": 32.3, "set": {"k3": 0.3}}])
+    updates = [e.t for e in traj.events if e.kind == UPDATE]
+    assert [t for t in updates if 32.15 < t < 32.3]  # the update is on probation when the damage shows
+    restarts = [e.t for e in traj.events if e.kind == RESTART and e.t > 32.3]
+    assert restarts and restarts[0] <= 32.3 + 1.0, [(e.t, e.kind, e.reason) for e in traj.events if e.t > 32.0]
