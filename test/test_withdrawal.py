@@ -8,8 +8,8 @@ if no single value fits the rows before it and those that revealed it.
   16.9 s (the first restart now comes at 20.5 s, where the pooled value does not fit: docs/suite.md).
 - On a linear plant damaged 0.05-0.1 s after an update the same check finds no value that fits the
   old rows and the revealing ones: a restart, as without probation, within the same delay.
-- On the Duffing chain it can fail (a strict xfail, docs/suite.md): a damage 0.05 s after the off-policy
-  learner's first early fit since a restart is withdrawn; the rms bound does not see it there.
+- On the Duffing chain (own rms 4e-4 ... 8e-3) a damage 0.05 s after the off-policy learner's first
+  early fit since a restart is a restart too, by the tighter bound for a first update (docs/suite.md).
 """
 
 from __future__ import annotations
@@ -101,12 +101,12 @@ def test_a_withdrawal_counts_the_probing_cap_again():
     assert off.switch_on(20.0, 1.0) and off.active(24.0) and off.capped(25.0)
 
 
-@pytest.mark.xfail(strict=True, reason="known limit of rule 1b on a nonlinear plant (docs/suite.md, Duffing "
-                   "bullet): the pooled test's rms bound (1000 x the update's own) is set for exact linear data; "
-                   "the Duffing chain's early fits leave rms 4e-4 .. 8e-3, so a damage during the probation of the "
-                   "first update after a restart is withdrawn and re-learned from the sliding rows, not restarted")
 def test_a_damage_right_after_an_early_fit_on_the_duffing_chain_is_a_restart():
-    # offpolicy restarts (no damage) at 30.5 s and fits early at 32.25 s; k3 3 -> 0.3 N/m at 32.3 s
+    # offpolicy restarts (no damage) at 30.5 s and fits early at 32.25 s; k3 3 -> 0.3 N/m at 32.3 s. The
+    # update is the first since the restart: no estimate before it would see the change after a
+    # withdrawal, so the pooled value must fit its rows within POOLED_RISE_MAX_FIRST x its own rms
+    # (it fits them to 0.0027 against 4e-4: a restart; with the 1000 x of later updates it was
+    # withdrawn: no restart, the fits called not plausible at 38.7 s, re-learned from 49.8 s)
     traj = _run("duffing", "offpolicy", duration=34.0, events=[{"t": 32.3, "set": {"k3": 0.3}}])
     updates = [e.t for e in traj.events if e.kind == UPDATE]
     assert [t for t in updates if 32.15 < t < 32.3]  # the update is on probation when the damage shows

@@ -695,7 +695,8 @@ class GpiLearner(WindowedLearner):
         denominator = np.maximum(Psi + c.noise_floor, _TINY)
         one_plant, figures = self._pooled_verdict(np.abs(Psi - Phi @ W) / denominator,
                                                   np.abs(Psi - Phi @ self.weights) / denominator,
-                                                  self._detector.above, self._detector.last_threshold)
+                                                  self._detector.above, self._detector.last_threshold,
+                                                  self._before_update[1] is None)
         if not one_plant:
             return None, self._change_note(figures)
         reason = self._withdrawal_reason(self._detector.reason(), figures, span)

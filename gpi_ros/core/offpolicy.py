@@ -336,7 +336,8 @@ class OffPolicyLearner(WindowedLearner):
         denominator = np.maximum(b + c.noise_floor, np.finfo(float).tiny)
         one_plant, figures = self._pooled_verdict(np.abs(b - A @ fit.W) / denominator,
                                                   np.abs(b - A @ z_update) / denominator,
-                                                  self._detector.above, self._detector.last_threshold)
+                                                  self._detector.above, self._detector.last_threshold,
+                                                  self._before_update[0] is None)
         if not one_plant:
             return None, self._change_note(figures)
         reason = self._withdrawal_reason(self._detector.reason(), figures, span)

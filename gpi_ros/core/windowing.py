@@ -37,6 +37,12 @@ TIME_TOLERANCE = 1e-7
 #: (rms of ``|ε_l| / Ψ̂_l``), plus :data:`POOLED_FLOOR`, and still describe one plant.
 POOLED_RISE_MAX = 1000.0
 POOLED_FLOOR = 1e-6
+#: The same bound when no estimate was in force before the update (the first since a (re)start): a
+#: withdrawal leaves no value to see a change in the rows that follow, so the pooled value must fit the
+#: update's rows to the same order as the update did. 1000 x is set for exact linear data (own rms
+#: 1e-11 ... 1e-6); on the Duffing chain the own rms is 4e-4 ... 8e-3, a fit that extrapolated left it
+#: 0.6-1.7 x and real damages raised it 6.7 x (restarted now) and 2.7 x (still withdrawn: docs/suite.md).
+POOLED_RISE_MAX_FIRST = 3.0
 #: Windows of rows a learner fits on while it has no estimate since its (re)start (early fits and
 #: the window fits until the first accepted update): slow modes need a longer span of data.
 LEARN_WINDOWS = 4
@@ -266,15 +272,16 @@ class WindowedLearner(ABC):
         return min(count, self._rows_fitted + min(self._rows_after_update, count))
 
     def _pooled_verdict(self, pooled: np.ndarray, update: np.ndarray, revealing: int,
-                        threshold: float) -> tuple[bool, str]:
+                        threshold: float, first: bool) -> tuple[bool, str]:
         """The pooled fit's test on the normalized residuals ``r_l = |ε_l| / Ψ̂_l`` of the
         :meth:`_pooled_span` rows, oldest first: ``pooled`` under the pooled value, ``update`` under the
         update's estimate; the ``revealing`` newest rows exceeded ``threshold`` (the detector's: ``δ2``,
-        or lower by the rise rule).
+        or lower by the rise rule); ``first``: no estimate was in force before the update.
 
         One plant: the pooled value brings the revealing rows below that threshold and fits the
         update's own rows (those before the ones since it) about as well as the update did,
-        ``rms(pooled) <= POOLED_RISE_MAX · rms(update) + POOLED_FLOOR``. With exact data of a changed
+        ``rms(pooled) <= POOLED_RISE_MAX · rms(update) + POOLED_FLOOR`` (:data:`POOLED_RISE_MAX_FIRST`
+        instead for a ``first`` update: after its withdrawal no estimate watches). With exact data of a changed
         linear plant the update fits its rows to ~1e-9 and a value that also fits rows of the new
         dynamics cannot (1e-3 and more). Returns ``(one plant?, the figures in words)``.
         """
@@ -283,7 +290,8 @@ class WindowedLearner(ABC):
         before, after = update[own], pooled[own]
         rms_before = float(np.sqrt(np.mean(before ** 2))) if before.size else 0.0
         rms_pooled = float(np.sqrt(np.mean(after ** 2))) if after.size else 0.0
-        one_plant = worst <= threshold and rms_pooled <= POOLED_RISE_MAX * rms_before + POOLED_FLOOR
+        rise_max = POOLED_RISE_MAX_FIRST if first else POOLED_RISE_MAX
+        one_plant = worst <= threshold and rms_pooled <= rise_max * rms_before + POOLED_FLOOR
         return one_plant, (f"the revealing rows to |eps_l|/Psi_l <= {worst:.3g} (the detection's threshold: "
                            f"{threshold:.3g}) and the update's {before.size} rows to rms {rms_pooled:.3g} (the "
                            f"update's own: {rms_before:.3g})")
