@@ -24,6 +24,7 @@ from gpi_ros.core.events import RESTART, UPDATE, WITHDRAWN
 from gpi_ros.core.gpi import GpiLearner
 from gpi_ros.core.offpolicy import OffPolicyLearner
 from gpi_ros.core.runner import simulate
+from gpi_ros.core.windowing import POOLED_RISE_MAX_FIRST
 from gpi_ros.core.scenario import build_controller, parse_scenario
 
 SUITE = Path(__file__).resolve().parents[1] / "config" / "suite"
@@ -110,5 +111,8 @@ def test_a_damage_right_after_an_early_fit_on_the_duffing_chain_is_a_restart():
     traj = _run("duffing", "offpolicy", duration=34.0, events=[{"t": 32.3, "set": {"k3": 0.3}}])
     updates = [e.t for e in traj.events if e.kind == UPDATE]
     assert [t for t in updates if 32.15 < t < 32.3]  # the update is on probation when the damage shows
-    restarts = [e.t for e in traj.events if e.kind == RESTART and e.t > 32.3]
-    assert restarts and restarts[0] <= 32.3 + 1.0, [(e.t, e.kind, e.reason) for e in traj.events if e.t > 32.0]
+    restarts = [e for e in traj.events if e.kind == RESTART and e.t > 32.3]
+    assert restarts and restarts[0].t <= 32.3 + 1.0, [(e.t, e.kind, e.reason) for e in traj.events if e.t > 32.0]
+    # the reason names the bound that decided: the first update's, not the 1000 x of later ones
+    assert "no value fits its rows and those since" in restarts[0].reason
+    assert f"= {POOLED_RISE_MAX_FIRST:g} x that" in restarts[0].reason and "a first update" in restarts[0].reason

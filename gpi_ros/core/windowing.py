@@ -291,10 +291,12 @@ class WindowedLearner(ABC):
         rms_before = float(np.sqrt(np.mean(before ** 2))) if before.size else 0.0
         rms_pooled = float(np.sqrt(np.mean(after ** 2))) if after.size else 0.0
         rise_max = POOLED_RISE_MAX_FIRST if first else POOLED_RISE_MAX
-        one_plant = worst <= threshold and rms_pooled <= rise_max * rms_before + POOLED_FLOOR
+        bound = rise_max * rms_before + POOLED_FLOOR
+        one_plant = worst <= threshold and rms_pooled <= bound
         return one_plant, (f"the revealing rows to |eps_l|/Psi_l <= {worst:.3g} (the detection's threshold: "
                            f"{threshold:.3g}) and the update's {before.size} rows to rms {rms_pooled:.3g} (the "
-                           f"update's own: {rms_before:.3g})")
+                           f"update's own: {rms_before:.3g}; one plant: at most {bound:.3g} = {rise_max:g} x that "
+                           f"+ {POOLED_FLOOR:g}{', a first update' if first else ''})")
 
     def _withdrawal_reason(self, detection: str, figures: str, rows: int) -> str:
         return (f"update withdrawn after {self._predicted} predicted sub-interval(s): {detection}; one value fits "
