@@ -5,7 +5,9 @@ change (docs/algorithm.md, rule 1b; ``_withdraw_if_extrapolated`` of the GPI and
 learners). That check runs on the learner's decision path, so its cost counts like an update's.
 This script runs the suite plants' ``gpi`` and ``offpolicy`` entries offline (the same runs as
 bench/suite.py), times every pooled test and prints one row per test: plant, learner, L, time,
-cost (median of repeats on copies of the learner, and the largest call), withdrawn or restarted.
+cost (median of repeats on copies of the learner, and the largest call), its floor measured in the
+same run (the median of as many ``least_squares`` solves of the pooled rows' shape: one row per
+sub-interval of the span, one column per unknown) and the ratio to it, withdrawn or restarted.
 A plant with no detection on probation prints no row.
 
 Usage: OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/probation.py [--plants a,b]
@@ -22,6 +24,7 @@ import numpy as np
 import yaml
 
 from gpi_ros.core.gpi import GpiLearner
+from gpi_ros.core.least_squares import least_squares
 from gpi_ros.core.offpolicy import OffPolicyLearner
 from gpi_ros.core.runner import simulate
 from gpi_ros.core.scenario import build_controller, parse_scenario
@@ -34,9 +37,11 @@ REPEATS = 7
 
 
 def timed_checks(records: list) -> None:
-    """Wrap both learners' pooled test so that each call appends ``(L, t, median s, max s, withdrawn)``:
-    the run's call and ``REPEATS - 1`` more on copies of the learner taken before it (the same inputs,
-    warm caches), so that one cold or preempted call does not make the figure."""
+    """Wrap both learners' pooled test so that each call appends ``(L, t, median s, max s, floor s,
+    withdrawn)``: the run's call and ``REPEATS - 1`` more on copies of the learner taken before it (the
+    same inputs, warm caches), so that one cold or preempted call does not make the figure; the floor is
+    the median of ``REPEATS`` least-squares solves of random data of the pooled rows' shape, timed
+    right after."""
     for cls in (GpiLearner, OffPolicyLearner):
         original = cls._withdraw_if_extrapolated
 
@@ -50,10 +55,26 @@ def timed_checks(records: list) -> None:
             start = time.perf_counter()
             event, note = _original(self, t, residual)
             seconds.append(time.perf_counter() - start)
-            records.append((self.L, t, float(np.median(seconds)), max(seconds), event is not None))
+            records.append((self.L, t, float(np.median(seconds)), max(seconds), pooled_floor(self),
+                            event is not None))
             return event, note
 
         cls._withdraw_if_extrapolated = wrapped
+
+
+def pooled_floor(learner) -> float:
+    """Median time of one ``least_squares`` solve of the pooled rows' shape (span x unknowns)."""
+    rows = learner._stats if isinstance(learner, GpiLearner) else learner._rows
+    unknowns = learner.L if isinstance(learner, GpiLearner) else learner._unknowns
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((learner._pooled_span(rows.count), unknowns))
+    b = rng.standard_normal(A.shape[0])
+    seconds = []
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        least_squares(A, b)
+        seconds.append(time.perf_counter() - start)
+    return float(np.median(seconds))
 
 
 def main() -> None:
@@ -63,8 +84,9 @@ def main() -> None:
     names = [n for n in args.plants.split(",") if n] or sorted(p.stem for p in SUITE.glob("*.yaml"))
     records: list = []
     timed_checks(records)
-    print(f"| plant | learner | L | t (s) | pooled test, median of {REPEATS} | largest | outcome |")
-    print("|---|---|---|---|---|---|---|")
+    print(f"| plant | learner | L | t (s) | pooled test, median of {REPEATS} | largest | floor: one solve | "
+          "ratio | outcome |")
+    print("|---|---|---|---|---|---|---|---|---|")
     costs = []
     for name in names:
         data = yaml.safe_load((SUITE / f"{name}.yaml").read_text())
@@ -72,13 +94,15 @@ def main() -> None:
             done = len(records)
             scenario = parse_scenario(dict(data, controllers={learner: data["controllers"][learner]}))
             simulate(scenario, build_controller(scenario.controller(learner), scenario), name=learner)
-            for L, t, median, largest, withdrawn in records[done:]:
-                costs.append((median, largest))
+            for L, t, median, largest, floor, withdrawn in records[done:]:
+                costs.append((median, largest, median / floor))
                 print(f"| {name} | {learner} | {L} | {t:.2f} | {median * 1e3:.2f} ms | {largest * 1e3:.2f} ms | "
-                      f"{'withdrawn' if withdrawn else 'restart'} |", flush=True)
+                      f"{floor * 1e3:.2f} ms | {median / floor:.1f} | {'withdrawn' if withdrawn else 'restart'} |",
+                      flush=True)
     if costs:
         print(f"\n{len(costs)} pooled tests, largest median {max(c[0] for c in costs) * 1e3:.2f} ms, "
-              f"largest single call {max(c[1] for c in costs) * 1e3:.2f} ms")
+              f"largest single call {max(c[1] for c in costs) * 1e3:.2f} ms, largest ratio to its floor "
+              f"{max(c[2] for c in costs):.1f}")
     else:
         print("\nno detection on probation")
 
