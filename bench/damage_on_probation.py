@@ -13,7 +13,8 @@ Usage (from the repository root)::
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/damage_on_probation.py --plant duffing \\
         [--learners gpi,offpolicy] [--updates 5] [--after 0.05] [--horizon 6] [--search 40]
 
-The change is the ``set`` of the file's first event (e.g. duffing: k3 3 -> 0.3 N/m). Nothing here
+The change is the ``set`` of the file's first event (e.g. duffing: k3 3 -> 0.3 N/m), applied as a step
+(a ramp in the file is not applied, and the header says so). Nothing here
 is a test (test/test_withdrawal.py is); the exit code is 0 whatever the numbers are.
 """
 
@@ -50,8 +51,10 @@ def main() -> None:
     data = yaml.safe_load((SUITE / f"{args.plant}.yaml").read_text())
     if not data.get("events"):
         raise SystemExit(f"{args.plant}: the file has no event to apply as the damage")
-    change = {"set": dict(data["events"][0]["set"])}
-    print(f"{args.plant}: damage {change['set']} {args.after:g} s after each update (no state reset)\n")
+    first = data["events"][0]
+    change = {"set": dict(first["set"])}
+    step = f" as a step (the file's {first['ramp']:g} s ramp is not applied)" if first.get("ramp") else ""
+    print(f"{args.plant}: damage {change['set']}{step} {args.after:g} s after each update (no state reset)\n")
     print("| learner | update (s) | damage (s) | first restart after it | withdrawn in between |")
     print("|---|---|---|---|---|")
     for learner in [name for name in args.learners.split(",") if name]:
