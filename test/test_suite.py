@@ -171,17 +171,21 @@ def test_adaptive_lqr_defaults_learn_each_phase(name, controller):
     check_learns_each_phase(summary, controller)
 
 
-#: (plant, learner) pairs whose suite entry (the defaults) does not learn every phase (issue 12 goal 2
-#: is open for them: docs/suite.md); strict, so a fix must update this set
-DEFAULTS_DO_NOT_LEARN_YET = {("duffing", "gpi"), ("duffing", "offpolicy")}
+#: (plant, learner) pairs whose 12 s phases of the fast subset are too short to learn: under the safe
+#: policy the Duffing chain's state stays where the cubic spring matters for tens of seconds (slowest
+#: mode 0.059 1/s), so at 12 s no early fit has held yet and the safe policy is in force (153 % off K*);
+#: the file's 120 s phases are learned (the next test). Strict: a learner that gets there sooner must
+#: update this set
+PHASES_TOO_SHORT_IN_THE_FAST_SUBSET = {("duffing", "gpi"), ("duffing", "offpolicy")}
 
 
 @pytest.mark.parametrize("name", PLANTS)
 @pytest.mark.parametrize("controller", ["gpi", "offpolicy"])
 def test_model_free_learner_defaults_learn_each_phase(name, controller, request):
-    if (name, controller) in DEFAULTS_DO_NOT_LEARN_YET:
-        request.applymarker(pytest.mark.xfail(reason="issue 12 goal 2: the defaults do not learn this plant's "
-                                                     "12 s phases yet", strict=True))
+    if (name, controller) in PHASES_TOO_SHORT_IN_THE_FAST_SUBSET:
+        request.applymarker(pytest.mark.xfail(reason="12 s phases: the Duffing chain's state has not decayed to "
+                                                     "where an early fit holds (the file's 120 s phases: next test)",
+                                              strict=True))
     full = name in FULL_LENGTH
     summary, traj = _run_fast(name, controller, full_length=full)
     check_learns_each_phase(summary, controller)
@@ -194,25 +198,23 @@ def test_model_free_learner_defaults_learn_each_phase(name, controller, request)
 
 @pytest.mark.parametrize("controller", ["gpi", "offpolicy"])
 def test_model_free_defaults_find_the_duffing_chains_local_gain_in_the_files_phases(controller):
-    # what the defaults do reach on the Duffing chain (issue 12 goal 2, all but one of its parts): with
-    # the file's 120 s phases the state decays to where the linearization holds, and each phase ends
-    # stable within 1 % of K* of the linearization, the damage detected within 1 s. Not reached (the
-    # strict xfail above, docs/suite.md): no restart in the first phase (its early fits, on data where
-    # the cubic spring matters, do not hold for long)
+    # what the defaults do reach on the Duffing chain (issue 12 goal 2): with the file's 120 s phases the
+    # state decays to where the linearization holds, and each phase ends stable within 1 % of K* of the
+    # linearization, the damage detected within 1 s
     summary, traj = _run_fast("duffing", controller, full_length=True)
     c = summary["controllers"][controller]
     assert [p["start"] for p in summary["phases"]] == [0.0, 120.0]
     for i, (err, stable) in enumerate(zip(c["gain_error"], c["stable"])):
         assert stable and err <= 0.01, f"phase {i}: gain error {err:.3g}, stable {stable}"
     assert c["detection_delay_s"][0] is not None and c["detection_delay_s"][0] <= 1.0
-    # early fits that did not hold where their policy led are withdrawn in both phases (an update on
-    # probation, test/test_withdrawal.py) where one value fits their rows and those since; each phase
-    # still restarts where none does (docs/suite.md; before withdrawals gpi 2 / 2, offpolicy 3 / 6,
-    # damage included)
-    # (this run: gpi 1 / 2, offpolicy 2 / 3; the bound is the count before withdrawals minus one, as
-    # these trajectories move with rounding: each early fit's policy decides where the next rows lie)
+    # early fits that did not hold where their policy led are withdrawn in both phases (test/test_withdrawal.py):
+    # the dynamics check (the class of monomials of degrees 1 and 3 holds this plant) finds one plant at
+    # each, so the only restart is the damage's (before the check gpi 1 / 2, offpolicy 2 / 4; before
+    # withdrawals 2 / 2 and 3 / 6)
     assert all(w >= 1 for w in c["withdrawn"])
-    assert sum(c["restarts"]) < {"gpi": 4, "offpolicy": 9}[controller], c["restarts"]
+    assert c["restarts"] == [0, 1], c["restarts"]
+    damage = next(e for e in traj.events if e.kind == "restart")
+    assert 120.0 < damage.t <= 121.0
     # a "cannot learn" notice after an update of the same episode says whose gain is in force (a
     # withdrawn update gives way to the one before it)
     in_force: list[float] = []
@@ -252,9 +254,12 @@ def test_gpi_with_the_polynomial_basis_learns_the_duffing_chains_local_gain():
     # the quadratic part of the nonlinear optimal value is the CARE solution of the linearization
     # (Taylor series of the HJB at 0), so the learned policy's linear part approaches K*_lin; with
     # probing on all the time (45 features need it) and two windows of memory; the nominal plant
-    # for 22 s (one 6.6 s window of a 45-feature fit generalizes poorly: it may restart once)
+    # for 30 s: the early fits of a 45-feature value on few rows generalize poorly, and the dynamics
+    # check withdraws them (12 times until 23.1 s: the plant did not change); the window-end update at
+    # 29.7 s ends within 0.01 % (at 22 s the early fit in force is 2.2 % off; before the dynamics check
+    # one restart came instead, and 22 s were enough)
     data = load("duffing")
-    data.update(duration=22.0, events=[], controllers={"gpi": data["controllers"]["gpi"]})
+    data.update(duration=30.0, events=[], controllers={"gpi": data["controllers"]["gpi"]})
     data["controllers"]["gpi"].update(T=6.6, n=66, sweeps=20, cond_max=1e11, memory=2, probing={
         "kind": "sines", "amplitude": 0.3, "duration": 0.0, "components": 8, "f_min": 0.1, "f_max": 3.0, "seed": 1,
             "when": "restart", "scale": "absolute"})
@@ -262,4 +267,5 @@ def test_gpi_with_the_polynomial_basis_learns_the_duffing_chains_local_gain():
     traj = simulate(scenario, build_controller(scenario.controller("gpi"), scenario), name="gpi")
     c = summarize(scenario, {"gpi": traj})["controllers"]["gpi"]
     assert c["gain_error"][0] <= 0.01
+    assert c["restarts"] == [0], c["restarts"]  # no change, no restart
     assert traj.final_gain is not None and traj.final_P is not None

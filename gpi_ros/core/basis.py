@@ -109,7 +109,7 @@ class PolynomialBasis:
         q = self._quadratic
         blocks = [np.eye(self.n, dtype=int)[q.rows] + np.eye(self.n, dtype=int)[q.cols]]
         for d in self.degrees[1:]:
-            blocks.append(np.array(sorted(_exponents(self.n, d), reverse=True), dtype=int))
+            blocks.append(np.array(sorted(monomial_exponents(self.n, d), reverse=True), dtype=int))
         self.exponents = np.concatenate(blocks)  # (L, n)
         self.L = self.exponents.shape[0]
         self.L2 = q.L
@@ -154,11 +154,11 @@ class PolynomialBasis:
         return W
 
 
-def _exponents(n: int, degree: int) -> list[tuple[int, ...]]:
+def monomial_exponents(n: int, degree: int) -> list[tuple[int, ...]]:
     """Every exponent vector of ``n`` non-negative integers summing to ``degree``."""
     if n == 1:
         return [(degree,)]
-    return [(first, *rest) for first in range(degree, -1, -1) for rest in _exponents(n - 1, degree - first)]
+    return [(first, *rest) for first in range(degree, -1, -1) for rest in monomial_exponents(n - 1, degree - first)]
 
 
 def make_basis(spec, n: int):

@@ -10,10 +10,10 @@ UPDATE = "update"
 HALT = "halt"
 RESTART = "restart"
 REJECTED = "rejected"
-#: An update on probation whose estimate did not predict its own policy's data, while one value fits the
-#: update's rows and every row since, those that showed it included: a fit that extrapolated, not a
-#: change (windowing module). The learner returns to the estimate and gain it had before the update and
-#: keeps every row.
+#: An estimate that did not predict its own policy's data while the plant did not change (the dynamics
+#: check, or on probation the pooled value: windowing module): a fit that extrapolated. The learner
+#: returns to the estimate and gain it had before the update (an estimate restored so: to none, the safe
+#: policy) and keeps every row.
 WITHDRAWN = "withdrawn"
 #: The learner cannot learn (windows refused in a row, probing off or capped): said once per episode.
 STALLED = "stalled"

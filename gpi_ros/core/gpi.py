@@ -42,13 +42,16 @@ Modes
        row equation above on every finished sub-interval whatever the input was;
        ``|ε_l| / (Ψ̂_l + noise_floor) > δ2`` on ``detect_consecutive`` sub-intervals
        in a row means the dynamics changed: restart from ``W0``. The ratio is
-       scale-free, so thresholds do not depend on the state's magnitude. Within one
-       window of an update (*probation*, :mod:`gpi_ros.core.windowing`) a detection is
-       first checked by a pooled fit of ``μ_E``'s value on the update's rows and every
-       row since: if one value fits them all (the revealing rows below the detection's
-       threshold, the update's rows about as well as the update did), the fit
-       extrapolated and the update is withdrawn (event ``withdrawn``: the weights before
-       it, every row kept); otherwise restart.
+       scale-free, so thresholds do not depend on the state's magnitude. A detection
+       under the newest estimate is first checked by the dynamics check
+       (:mod:`gpi_ros.core.dynamics_check`): if the plant's increments since the update
+       are those of its rows, the fit extrapolated and the estimate is withdrawn (event
+       ``withdrawn``: the weights before it, every row kept); if they are not, restart.
+       Where the check does not decide and the update is within one window of its
+       start (*probation*, :mod:`gpi_ros.core.windowing`), a pooled fit of ``μ_E``'s
+       value on the update's rows and every row since decides: one value that fits them
+       all (the revealing rows below the detection's threshold, the update's rows about
+       as well as the update did) withdraws it; otherwise restart.
     2. *No test against W0*: after a restart there is no value estimate (``W0``
        only parameterizes the safe policy), so the safe policy's window is
        fitted, not tested, and leads to an update.
@@ -95,12 +98,13 @@ from scipy.linalg import lapack
 
 from .basis import Basis, QuadraticBasis
 from .errors import ConfigError
-from .events import HALT, REJECTED, RESTART, UPDATE, WITHDRAWN, LearnerEvent
+from .events import HALT, REJECTED, RESTART, UPDATE, LearnerEvent
 from .least_squares import Solution, describe_cond, least_squares, solve
 from .probing import ProbingConfig, probing_config
 from .row_factor import RowFactor, RowFactors, unit_products, vech_units
 from .validation import as_matrix, as_vector, check_pd, check_psd, choice, integer, positive
 from .detection import ChangeDetector
+from .dynamics_check import DynamicsCheck
 from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
 
 MODES = ("paper", "robust")
@@ -379,6 +383,10 @@ class GpiLearner(WindowedLearner):
         # S_l = Σ_jk R⁻¹_jk M_j (∫ x x') M_k' and the rows keep ∫ x x' (n x n) instead of S_l (L x L):
         # 144 numbers instead of 6084 per row at n = 12, and S_l E costs O(n² m + n m L) instead of O(L²)
         integrals = dict(Ixx=(n, n)) if self._linear else dict(DD=(L, L))
+        # rule 1b's dynamics check (dynamics_check module): B known; none for a state-dependent g(x)
+        self._dynamics = DynamicsCheck.for_basis(basis, self.B) if self.B is not None else None
+        if self._dynamics is not None:
+            integrals.update(Ipsi=(self._dynamics.p,), Iu=(m,))
         self._stats = RowBuffer(self._learn_rows + 1, x_start=(n,), x_end=(n,), phi_start=(L,), phi_end=(L,),
                                 phi_own=(L,), psi_own=(),
                                 q=(), uRu=(),
@@ -597,6 +605,9 @@ class GpiLearner(WindowedLearner):
             S.Ixx[row] += (Xall * w[:, None]).T @ Xall
         else:
             S.DD[row] += np.tensordot((Dall @ self._Rinv) * w[:, None, None], Dall, axes=([0, 2], [0, 2]))
+        if self._dynamics is not None:
+            S.Ipsi[row] += self._dynamics.integral(w, Xall)
+            S.Iu[row] += dt @ U
         self._prev_D = D[-1]
 
     def _accumulate_one(self, x_prev: np.ndarray, dt: float, x: np.ndarray, u: np.ndarray) -> None:
@@ -614,6 +625,10 @@ class GpiLearner(WindowedLearner):
             S.Ixx[row] += half * (np.outer(x_prev, x_prev) + np.outer(x, x))
         else:
             S.DD[row] += half * (D_prev @ Rinv @ D_prev.T + D @ Rinv @ D.T)
+        if self._dynamics is not None:
+            S.Ipsi[row] += (half * (x_prev + x) if self._dynamics.linear else
+                            self._dynamics.integral(np.array([half, half]), np.stack((x_prev, x))))
+            S.Iu[row] += dt * u
         self._prev_D = D
 
     # --------------------------------------------------------------- decisions
@@ -668,22 +683,28 @@ class GpiLearner(WindowedLearner):
         if not detected:
             return None
         note = ""
-        if self._on_probation:
+        if self._withdrawable:
             withdrawal, note = self._withdraw_if_extrapolated(t, abs(eps))
             if withdrawal is not None:
                 return withdrawal
         return self._restart(t, self._detector.reason() + note, abs(eps), self._detector.last_ratio, float("nan"),
                              keep=self._detector.above)
 
-    def _withdraw_if_extrapolated(self, t: float, residual: float) -> tuple[LearnerEvent | None, str]:
-        """A detection while the newest update is on probation (windowing module): fit the value of the
-        evaluated policy ``μ_E`` on the update's rows and every row since (eq. 27, one solve). If the fit
-        is accepted and passes the pooled test, withdraw the update: ``(event, "")``; else ``(None,
-        note)`` with what the pooled fit showed, for the restart's reason (a change)."""
+    # ------------------------------------------- rule 1b's hooks (windowing module)
+    @property
+    def _buffer(self) -> RowBuffer:
+        return self._stats
+
+    @property
+    def _no_estimate_before(self) -> bool:
+        return self._before_update[1] is None
+
+    def _pooled_value(self, span: int) -> tuple[bool, str, float]:
+        """The pooled value of the evaluated policy ``μ_E``: fitted on the ``span`` newest rows (the update's
+        and every row since; eq. 27, one solve), accepted like a fit (rule 3) and passing the pooled test.
+        Returns ``(one plant?, the figures or the refusal in words, cond)``."""
         c, S = self.config, self._stats
-        E = self._value_of
-        span = self._pooled_span(S.count)
-        Phi, Psi = _gpi_rows(S, E, recent=span, dd=self._dd)  # one row per sub-interval, oldest first
+        Phi, Psi = _gpi_rows(S, self._value_of, recent=span, dd=self._dd)  # one row per sub-interval, oldest first
         if c.anchored and Psi.size:
             groups = S.window[S.indices(span)]
             system = _System(cumulative_by_group(Phi, groups), cumulative_by_group(Psi, groups))
@@ -691,20 +712,20 @@ class GpiLearner(WindowedLearner):
             system = _System(Phi, Psi)
         W, fit, problem = self._fit(system)
         if problem:
-            return None, self._change_note(f"refused: {problem}")
+            return False, f"refused: {problem}", float("nan")
         denominator = np.maximum(Psi + c.noise_floor, _TINY)
         one_plant, figures = self._pooled_verdict(np.abs(Psi - Phi @ W) / denominator,
                                                   np.abs(Psi - Phi @ self.weights) / denominator,
                                                   self._detector.above, self._detector.last_threshold,
-                                                  self._before_update[1] is None)
-        if not one_plant:
-            return None, self._change_note(figures)
-        reason = self._withdrawal_reason(self._detector.reason(), figures, span)
+                                                  self._no_estimate_before)
+        return one_plant, figures, fit.cond
+
+    def _restore_before_update(self) -> bool:
+        """Back to the weights before the newest update (a second withdrawal: to ``W0``, no estimate)."""
         self.weights, self._value_of = self._before_update
-        self._withdrawn(t)
-        self._detector.new_estimate()
+        self._before_update = (self.W0, None)
         self._set_gain()
-        return self._event(t, WITHDRAWN, reason, residual, self._detector.last_ratio, fit.cond), ""
+        return self._value_of is not None
 
     def _restart(self, t: float, reason: str, residual: float, normalized: float, cond: float,
                  keep: int = 0) -> LearnerEvent:

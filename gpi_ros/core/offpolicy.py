@@ -21,10 +21,12 @@ The stacked equations have a unique solution iff they have full column rank
 ``L + mn`` (the rank condition); the learner refuses windows whose
 ``cond`` exceeds ``cond_max``. Change detection and the safe restart are the GPI
 learner's (:mod:`gpi_ros.core.detection`): after a restart the learner returns to
-``K0`` and probes again; a detection within one window of an update is first checked by a
-pooled evaluation of ``K_eval`` on the update's rows and every row since, and withdraws the
-update instead when one value fits them all (:mod:`gpi_ros.core.windowing`, "an update on
-probation").
+``K0`` and probes again; a detection under the newest estimate is first checked by the
+dynamics check (:mod:`gpi_ros.core.dynamics_check`: the plant's increments since the update
+against those of its rows, A and B fitted) and, where that does not decide and the update is on
+probation, by a pooled evaluation of ``K_eval`` on the update's rows and every row since; the
+estimate is withdrawn instead of a restart where they find one plant
+(:mod:`gpi_ros.core.windowing`, "an update on probation").
 """
 
 from __future__ import annotations
@@ -36,8 +38,9 @@ from scipy.linalg import lapack
 
 from .basis import QuadraticBasis
 from .detection import ChangeDetector
+from .dynamics_check import DynamicsCheck
 from .errors import ConfigError
-from .events import REJECTED, RESTART, UPDATE, WITHDRAWN, LearnerEvent
+from .events import REJECTED, RESTART, UPDATE, LearnerEvent
 from .gpi import SUBINTERVAL, max_eigenvalue
 from .least_squares import describe_cond, solve, solve_with_triangular_lead
 from .probing import ProbingConfig, probing_config
@@ -168,9 +171,10 @@ class OffPolicyLearner(WindowedLearner):
         self.L, self.m = self.basis.L, m
         self.converge_tol, self.stall_windows = self.config.converge_tol, self.config.stall_windows
         self._learn_rows = self.config.n * max(self.config.memory, LEARN_WINDOWS)  # rows while no fit yet
+        self._dynamics = DynamicsCheck.for_basis(self.basis, None)  # rule 1b's dynamics check: A and B fitted
         self._rows = RowBuffer(self._learn_rows + 1, x_start=(n,), x_end=(n,),
                                phi_start=(self.L,), phi_end=(self.L,),
-                               Ixx=(n, n), Iux=(m, n), Iuu=(m, m))
+                               Ixx=(n, n), Iux=(m, n), Iuu=(m, m), Ipsi=(self._dynamics.p,), Iu=(m,))
         # the fits' equations from the R factors of the policy-free rows [φ(x_l) - φ(x_{l+1}), vec I_ux, vech I_xx]
         # (row_factor module): 2L + mn rows per solve instead of every row the fit reads
         self._factors = RowFactors(2 * self.L + m * n, span=self._learn_rows, anchored=True)
@@ -230,6 +234,8 @@ class OffPolicyLearner(WindowedLearner):
         S.Ixx[S.ptr] += (Xall * w[:, None]).T @ Xall
         S.Iux[S.ptr] += (U * (0.5 * dt)[:, None]).T @ (Xall[:-1] + Xall[1:])
         S.Iuu[S.ptr] += (U * dt[:, None]).T @ U
+        S.Ipsi[S.ptr] += self._dynamics.integral(w, Xall)  # (the dynamics check's ∫ψ and ∫u)
+        S.Iu[S.ptr] += dt @ U
 
     def _equations(self, K: np.ndarray, idx: slice | np.ndarray, anchored: bool = True
                    ) -> tuple[np.ndarray, np.ndarray]:
@@ -298,7 +304,7 @@ class OffPolicyLearner(WindowedLearner):
             self._tested(below=self._detector.above == 0)
             if detected:
                 note = ""
-                if self._on_probation:
+                if self._withdrawable:
                     withdrawal, note = self._withdraw_if_extrapolated(t, abs(eps))
                     if withdrawal is not None:
                         return [withdrawal], True
@@ -317,34 +323,46 @@ class OffPolicyLearner(WindowedLearner):
         psi = float(np.sum((self.Q + K_eval.T @ self.R @ K_eval) * S.Ixx[row]))
         return float(psi - A_row @ z), psi
 
-    def _withdraw_if_extrapolated(self, t: float, residual: float) -> tuple[LearnerEvent | None, str]:
-        """A detection while the newest update is on probation (windowing module): solve the evaluation
-        of ``K_eval`` on the update's rows and every row since (one solve). If it meets the rank
-        condition, its value is positive definite and it passes the pooled test, withdraw the update:
-        ``(event, "")``; else ``(None, note)`` with what the pooled fit showed (a change)."""
+    # ------------------------------------------- rule 1b's hooks (windowing module)
+    #: every fit of this learner needs probing (u = -Kx alone leaves its coupling columns collinear: the rank
+    #: condition), so each withdrawal re-arms the probing cap, whichever test decided (without: the Duffing
+    #: chain's phases end 2.05 / 4.41 % off K*, probing capped at 30 s and every later window refused)
+    _REARM_AT_EVERY_WITHDRAWAL = True
+
+    @property
+    def _buffer(self) -> RowBuffer:
+        return self._rows
+
+    @property
+    def _no_estimate_before(self) -> bool:
+        return self._before_update[0] is None
+
+    def _pooled_value(self, span: int) -> tuple[bool, str, float]:
+        """The pooled evaluation of ``K_eval``: solved on the ``span`` newest rows (the update's and every
+        row since; one solve), meeting the rank condition, positive definite and passing the pooled test.
+        Returns ``(one plant?, the figures or the refusal in words, cond)``."""
         c, S = self.config, self._rows
         K_eval, z_update = self._fit
-        span = self._pooled_span(S.count)
         idx = S.indices(span)
         A, b = self._equations(K_eval, idx, anchored=False)  # one row per sub-interval, oldest first
         groups = S.window[idx]
         fit = solve(cumulative_by_group(A, groups), cumulative_by_group(b, groups), rows=span)
         if fit.rank < A.shape[1] or fit.cond_over(c.cond_max):
-            return None, self._change_note(f"refused: {describe_cond('cond', fit)} > cond_max = {c.cond_max:g}")
+            return False, f"refused: {describe_cond('cond', fit)} > cond_max = {c.cond_max:g}", float("nan")
         if not np.all(np.isfinite(fit.W)) or lapack.dpotrf(self.basis.to_matrix(fit.W[: self.L]))[1] != 0:
-            return None, self._change_note(f"refused: {_NOT_PD}")
+            return False, f"refused: {_NOT_PD}", float("nan")
         denominator = np.maximum(b + c.noise_floor, np.finfo(float).tiny)
         one_plant, figures = self._pooled_verdict(np.abs(b - A @ fit.W) / denominator,
                                                   np.abs(b - A @ z_update) / denominator,
                                                   self._detector.above, self._detector.last_threshold,
-                                                  self._before_update[0] is None)
-        if not one_plant:
-            return None, self._change_note(figures)
-        reason = self._withdrawal_reason(self._detector.reason(), figures, span)
+                                                  self._no_estimate_before)
+        return one_plant, figures, fit.cond
+
+    def _restore_before_update(self) -> bool:
+        """Back to the fit and gain before the newest update (a second withdrawal: to ``K0``, no estimate)."""
         self._fit, self.weights, self._K = self._before_update
-        self._withdrawn(t)
-        self._detector.new_estimate()
-        return self._event(t, WITHDRAWN, reason, residual, self._detector.last_ratio, fit.cond), ""
+        self._before_update = (None, np.zeros(self.L), self.K0.copy())
+        return self._fit is not None
 
     def _restart(self, t: float, reason: str, residual: float, normalized: float, keep: int = 0) -> LearnerEvent:
         """Back to ``K0``; the ``keep`` newest rows (those that revealed the change) stay."""

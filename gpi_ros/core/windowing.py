@@ -21,8 +21,9 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from .detection import NoiseEstimator
+from .dynamics_check import DynamicsCheck, DynamicsVerdict
 from .row_factor import check_row_storage
-from .events import STALLED, LearnerEvent
+from .events import STALLED, WITHDRAWN, LearnerEvent
 from .prefilter import Prefilter
 from .probing import ProbingConfig, ProbingSignal
 
@@ -90,7 +91,11 @@ class WindowedLearner(ABC):
         self._predicted: int | None = None  # sub-intervals the newest update's estimate has predicted
         self._rows_after_update = 0   # rows committed since that update
         self._rows_fitted = 0         # rows it was fitted on
+        self._restored_at: float | None = None  # the estimate in force was restored by a withdrawal at this time
         self._before_accepted: tuple = (None, float("nan"), True)  # episode state before that update
+        # the increment model of a detection on probation (dynamics_check module); the learner sets it and
+        # keeps ∫ψ (``Ipsi``) and ∫u (``Iu``) per row, besides ``x_start`` and ``x_end``
+        self._dynamics: DynamicsCheck | None = None
 
     # ------------------------------------------------------------------ public
     @property
@@ -234,27 +239,31 @@ class WindowedLearner(ABC):
             self.learning = False
             self.probing.switch_off(t)
 
-    # ------------------------------------------------- an update on probation
+    # ------------------------------------------------- a detection that is not a change
     # An accepted update's estimate was fitted on rows of the policies before it; its own policy
-    # leads the state elsewhere. Until the estimate has predicted one window of sub-intervals
-    # (``n_sub``) under that policy, a detection is checked before it is called a change: the value
-    # of the evaluated policy is fitted again on the rows the update was fitted on and every row
-    # since, the revealing ones included (the pooled fit). If it brings the revealing rows below the
-    # threshold that detected them and fits the update's own rows about as well as the update did
-    # (a predictive Chow test, :meth:`_pooled_verdict`), the
-    # dynamics have not changed and the fit extrapolated (a poorly excited direction, or a nonlinear
-    # plant's value outside the region it was fitted on): the update is withdrawn (back to the
-    # estimate and gain before it, every row kept, early fits resumed, the probing cap re-armed).
-    # Otherwise it is a change: restart. An estimate past its probation restarts at once.
+    # leads the state elsewhere, where the estimate may not hold (a poorly excited direction, or a
+    # nonlinear plant's value outside the region it was fitted on). A detection under it is checked
+    # before it is called a change. First the dynamics check (dynamics_check module): a model of the
+    # plant's increments fitted on the update's rows predicts the rows since, or does not. Where it
+    # does not decide, and only until the estimate has predicted one window of sub-intervals
+    # (``n_sub``) under its policy (*probation*), the pooled fit: the value of the evaluated policy
+    # fitted again on the update's rows and every row since, the revealing ones included; if it brings
+    # the revealing rows below the threshold that detected them and fits the update's own rows about
+    # as well as the update did (a predictive Chow test, :meth:`_pooled_verdict`), one plant. One
+    # plant: the estimate is withdrawn (back to the estimate and gain before it, every row kept, early
+    # fits resumed; an estimate restored so is withdrawn in turn to none). Otherwise it is a change:
+    # restart. Past probation, a detection the dynamics check does not decide restarts at once.
     def _probation_start(self, rows_fitted: int) -> None:
         """An update fitted on the ``rows_fitted`` newest rows was accepted: it has predicted nothing yet."""
         self._predicted = 0
         self._rows_after_update = 0
         self._rows_fitted = int(rows_fitted)
+        self._restored_at = None
 
     def _probation_end(self) -> None:
-        """A restart or a withdrawal: no update is on probation."""
+        """A restart or a withdrawal to no estimate: no update is on probation or in force."""
         self._predicted = None
+        self._restored_at = None
 
     def _tested(self, below: bool) -> None:
         """A committed row was tested under the current estimate (``below``: under the threshold)."""
@@ -266,6 +275,12 @@ class WindowedLearner(ABC):
     def _on_probation(self) -> bool:
         """True while the newest update's estimate has predicted fewer than ``n_sub`` sub-intervals."""
         return self._predicted is not None and self._predicted < self.n_sub
+
+    @property
+    def _withdrawable(self) -> bool:
+        """True while the newest update is in force (neither withdrawn nor followed by a restart): a
+        detection may withdraw it where the dynamics check finds one plant, on probation or after."""
+        return self._predicted is not None
 
     def _pooled_span(self, count: int) -> int:
         """Rows of the pooled fit: the update's own rows and every row since (the newest of ``count``)."""
@@ -298,23 +313,111 @@ class WindowedLearner(ABC):
                            f"update's own: {rms_before:.3g}; one plant: at most {bound:.3g} = {rise_max:g} x that "
                            f"+ {POOLED_FLOOR:g}{', a first update' if first else ''})")
 
-    def _withdrawal_reason(self, detection: str, figures: str, rows: int) -> str:
-        return (f"update withdrawn after {self._predicted} predicted sub-interval(s): {detection}; one value fits "
-                f"the update's rows and every row since ({rows}), {figures}: the fit extrapolated, the plant did "
-                "not change; back to the estimate and gain before it, rows kept")
+    def _dynamics_verdict(self, S: "RowBuffer") -> DynamicsVerdict | None:
+        """The dynamics check (dynamics_check module) on the :meth:`_pooled_span` rows of ``S``: the
+        increment model of the update's rows asked to predict the rows since. None without a check."""
+        if self._dynamics is None:
+            return None
+        span = self._pooled_span(S.count)
+        idx = S.indices(span)
+        own = span - min(self._rows_after_update, span)
+        return self._dynamics.verdict(S.x_end[idx] - S.x_start[idx], S.Ipsi[idx], S.Iu[idx], own)
+
+    #: Re-arm the probing cap at a withdrawal the dynamics check decided too (the off-policy learner).
+    _REARM_AT_EVERY_WITHDRAWAL = False
+
+    # the hooks of a learner with rule 1b (GPI, off-policy; the adaptive LQR has no withdrawals): its rows
+    # (``x_start``, ``x_end``, ``Ipsi``, ``Iu`` among their fields), whether no estimate was in force before
+    # the newest update, the pooled value of its evaluated policy on the ``span`` newest rows ``(one plant?,
+    # figures, cond)``, the return to the estimate before the newest update (True if one is in force again),
+    # and its events (``_event``) and ``_detector``
+    @property
+    def _buffer(self) -> "RowBuffer":
+        raise NotImplementedError(f"{type(self).__name__} has no withdrawals (rule 1b)")
+
+    @property
+    def _no_estimate_before(self) -> bool:
+        raise NotImplementedError(f"{type(self).__name__} has no withdrawals (rule 1b)")
+
+    def _pooled_value(self, span: int) -> tuple[bool, str, float]:
+        raise NotImplementedError(f"{type(self).__name__} has no withdrawals (rule 1b)")
+
+    def _restore_before_update(self) -> bool:
+        raise NotImplementedError(f"{type(self).__name__} has no withdrawals (rule 1b)")
+
+    def _withdraw_if_extrapolated(self, t: float, residual: float) -> tuple[LearnerEvent | None, str]:
+        """A detection under the newest estimate (rule 1b, above): the dynamics check decides where it can;
+        elsewhere, on probation, the pooled value (the learner's :meth:`_pooled_value`). One plant: the
+        estimate is withdrawn, ``(event, "")``; else ``(None, note)`` with what the check showed, for the
+        restart's reason (a change)."""
+        S, detector = self._buffer, self._detector
+        span = self._pooled_span(S.count)
+        first = self._no_estimate_before
+        dynamics = self._dynamics_verdict(S)
+        cond = float("nan")
+        decided = dynamics is not None and dynamics.decisive
+        if decided and not dynamics.one_plant:
+            return None, self._change_note(dynamics.figures, dynamics=True)
+        if decided:
+            reason = self._withdrawal_reason(detector.reason(), dynamics.figures, span, dynamics=True, to_none=first)
+        elif not self._on_probation:  # past probation only the dynamics check can take an estimate back
+            return None, self._undecided_note(dynamics)
+        else:
+            undecided = "" if dynamics is None else f"; {dynamics.figures}"
+            one_plant, figures, cond = self._pooled_value(span)
+            if not one_plant:
+                return None, self._change_note(figures) + undecided
+            reason = self._withdrawal_reason(detector.reason(), figures, span, to_none=first) + undecided
+        estimate = self._restore_before_update()
+        self._withdrawn(t, rearm=self._REARM_AT_EVERY_WITHDRAWAL or not decided, rows=span, estimate=estimate)
+        detector.new_estimate()
+        return self._event(t, WITHDRAWN, reason, residual, detector.last_ratio, cond), ""
+
+    def _withdrawal_reason(self, detection: str, figures: str, rows: int, dynamics: bool = False,
+                           to_none: bool = False) -> str:
+        """A withdrawal's reason: the detection and the test that called it one plant (``dynamics``: the
+        dynamics check's ``figures``, else the pooled value's); ``to_none``: no estimate was before it."""
+        test = (f"{figures}: the plant did not change, the fit extrapolated" if dynamics else
+                f"one value fits the update's rows and every row since ({rows}), {figures}: the fit extrapolated, "
+                "the plant did not change")
+        back = "no estimate (the safe policy)" if to_none else "the estimate and gain before it"
+        what = (f"update withdrawn after {self._predicted} predicted sub-interval(s)" if self._restored_at is None else
+                f"estimate restored at {self._restored_at:.6g} s withdrawn after {self._rows_after_update} sub-interval(s)")
+        return f"{what}: {detection}; {test}; back to {back}, rows kept"
 
     @staticmethod
-    def _change_note(figures: str) -> str:
-        """What the pooled fit of a detection on probation showed when it was a change."""
+    def _undecided_note(dynamics: DynamicsVerdict | None) -> str:
+        """A detection past probation that the dynamics check could not decide: a restart, and why."""
+        return "" if dynamics is None else f"; the dynamics check did not decide: {dynamics.figures}"
+
+    @staticmethod
+    def _change_note(figures: str, dynamics: bool = False) -> str:
+        """What the test of a detection on probation showed when it was a change."""
+        if dynamics:
+            return f"; the plant's increments changed since the update: {figures}"
         return f"; the update was on probation, and no value fits its rows and those since: pooled fit {figures}"
 
-    def _withdrawn(self, t: float) -> None:
-        """Bookkeeping of a withdrawal: the episode is as it was before the update, and the probing cap
-        counts again from ``t`` (:meth:`ProbingSignal.rearm`: a new attempt, as after a restart)."""
-        self._probation_end()
-        self.probing.rearm(t)
+    def _withdrawn(self, t: float, rearm: bool, rows: int, estimate: bool) -> None:
+        """Bookkeeping of a withdrawal whose test read ``rows`` rows (the update's and those since: one
+        plant's data): the episode is as it was before the update. With ``estimate`` (the estimate
+        before it is in force again) a detection under it may take it back too (:attr:`_withdrawable`,
+        past probation: the dynamics check decides, with these rows as its reference), to no estimate
+        (the safe policy, every row kept). With ``rearm`` (the pooled value decided) the probing cap
+        counts again from ``t`` (:meth:`ProbingSignal.rearm`: a new attempt, as after a restart). GPI
+        keeps the episode's cap after a withdrawal the dynamics check confirmed: its rows are one plant's
+        data, and the state excitation they hold still counts (on the Duffing chain a re-armed cap at
+        each of its 21 withdrawals kept it probing 59 s, J/V* 4.35 instead of 3.01); the off-policy
+        learner re-arms at every withdrawal (each of its fits needs probing)."""
+        if estimate:
+            self._predicted, self._rows_fitted, self._rows_after_update = self.n_sub, int(rows), 0
+            self._restored_at = float(t)
+        else:
+            self._probation_end()
+        if rearm:
+            self.probing.rearm(t)
         # (probing an ended episode switched off comes back on at the next refusal for excitation)
         self._last_accepted_gain, self._last_accepted_t, self.learning = self._before_accepted
+        self._before_accepted = (None, float("nan"), True)  # (a second withdrawal: no estimate, learning)
 
     def _halted(self, t: float) -> None:
         """Policy iteration converged (halt): the episode ends."""

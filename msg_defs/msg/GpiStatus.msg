@@ -18,7 +18,7 @@ string EVENT_RESTART=restart    # change detected: weights reset to the stabiliz
 string EVENT_REJECTED=rejected  # window refused (excitation, definiteness, finiteness)
 string EVENT_STATUS=status      # periodic report, nothing happened
 string EVENT_STALLED=stalled    # the learner cannot learn with its settings (said once per episode)
-string EVENT_WITHDRAWN=withdrawn  # an update on probation that did not predict its policy's data, with no change: taken back
+string EVENT_WITHDRAWN=withdrawn  # an estimate that did not predict its policy's data while the plant did not change: taken back
 
 # Human-readable reason for the event (e.g. "cond(Phi)=3e9 > 1e8").
 string reason
