@@ -110,3 +110,10 @@ def test_it_does_not_decide_on_noisy_rows_or_rows_that_do_not_excite_its_class()
     plain = _rows(plant, check, [0.1, 0, 0, 0], K0, 6.0)
     verdict = _verdict(check, plain, _rows(plant, check, plain[3], K0, 1.0))
     assert not verdict.decisive and "do not excite the class" in verdict.figures
+    # a non-finite row (a corrupt sample) decides nothing, and does not raise
+    probed = _rows(plant, check, [0.1, 0, 0, 0], K0, 6.0, probe=0.05)
+    later = list(_rows(plant, check, probed[3], K0, 1.0))
+    later[0] = later[0].copy()
+    later[0][1, 2] = np.nan
+    verdict = _verdict(check, probed, later)
+    assert not verdict.decisive and "non-finite rows" in verdict.figures

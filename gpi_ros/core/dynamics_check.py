@@ -103,6 +103,8 @@ class DynamicsCheck:
                                                                                reverse=True)], dtype=int)
                          for d in self.degrees[1:]]
         self.p = self.n + sum(f.shape[0] for f in self._factors)
+        # ... and their flat indices into x ⊗ ... ⊗ x (d factors): one sample's monomials in two numpy calls per degree
+        self._flat = [np.ravel_multi_index(tuple(f.T), (self.n,) * f.shape[1]) for f in self._factors]
         self.linear = self.p == self.n
         self.stages = (self.n,) if self.linear else (self.n, self.p)  # columns of each class tried
 
@@ -133,6 +135,18 @@ class DynamicsCheck:
                 block = block * X[:, factors[:, j]]
             blocks.append(block)
         return np.concatenate(blocks, axis=1)
+
+    def point(self, x: np.ndarray) -> np.ndarray:
+        """``ψ(x)`` of one sample ``x`` (n,), shape ``(p,)``: :meth:`features` for the per-sample path (the
+        tensor powers of ``x`` and a gather, 2 µs instead of 5 at n = 4)."""
+        if self.linear:
+            return np.array(x, float)
+        blocks, power, degree = [x], x, 1
+        for flat, factors in zip(self._flat, self._factors):
+            while degree < factors.shape[1]:
+                power, degree = np.multiply.outer(power, x), degree + 1
+            blocks.append(power.ravel()[flat])
+        return np.concatenate(blocks)
 
     def integral(self, weights: np.ndarray, X: np.ndarray) -> np.ndarray:
         """``Σ_k w_k ψ(X_k)``: the trapezoidal ``∫ψ`` of samples ``X`` with weights ``weights``."""
@@ -177,12 +191,15 @@ class DynamicsCheck:
         return DynamicsVerdict(any(v.decisive for v in found), False, figures)
 
     def _verdict(self, columns: int, dx: np.ndarray, Ipsi: np.ndarray, Iu: np.ndarray, own: int) -> DynamicsVerdict:
+        """One class's verdict: the first ``columns`` features (``Ipsi`` already cut to them)."""
         Y, Z = self.regression(dx, Ipsi, Iu)
         name = f"the increments in the {self.describe(columns)}"
         name += " (B known)" if self.B is not None else " (B fitted)"
         if own < Z.shape[1] + 1 or own >= Y.shape[0]:
             return DynamicsVerdict(False, False, f"{name}: {own} rows of the update for {Z.shape[1]} coefficients "
                                    f"and {Y.shape[0] - own} since: not decisive")
+        if not (math.isfinite(float(Y.sum())) and math.isfinite(float(Z.sum()))):
+            return DynamicsVerdict(False, False, f"{name}: non-finite rows: not decisive")
         Theta, cond = self.model(dx[:own], Ipsi[:own], Iu[:own])
         if not (cond <= DYNAMICS_COND_MAX):
             return DynamicsVerdict(False, False, f"{name}: cond {cond:.3g} > {DYNAMICS_COND_MAX:g} on the update's "
