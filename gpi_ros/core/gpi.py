@@ -383,8 +383,10 @@ class GpiLearner(WindowedLearner):
         # S_l = Σ_jk R⁻¹_jk M_j (∫ x x') M_k' and the rows keep ∫ x x' (n x n) instead of S_l (L x L):
         # 144 numbers instead of 6084 per row at n = 12, and S_l E costs O(n² m + n m L) instead of O(L²)
         integrals = dict(Ixx=(n, n)) if self._linear else dict(DD=(L, L))
-        # rule 1b's dynamics check (dynamics_check module): B known; none for a state-dependent g(x)
-        self._dynamics = DynamicsCheck.for_basis(basis, self.B) if self.B is not None else None
+        # rule 1b's dynamics check (dynamics_check module): B known; none for a state-dependent g(x) or the
+        # paper's mode (no detection per sub-interval)
+        self._dynamics = (DynamicsCheck.for_basis(basis, self.B) if self.B is not None and self.config.mode == "robust"
+                          else None)
         if self._dynamics is not None:
             integrals.update(Ipsi=(self._dynamics.p,), Iu=(m,))
         self._stats = RowBuffer(self._learn_rows + 1, x_start=(n,), x_end=(n,), phi_start=(L,), phi_end=(L,),

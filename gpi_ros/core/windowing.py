@@ -93,8 +93,8 @@ class WindowedLearner(ABC):
         self._rows_fitted = 0         # rows it was fitted on
         self._restored_at: float | None = None  # the estimate in force was restored by a withdrawal at this time
         self._before_accepted: tuple = (None, float("nan"), True)  # episode state before that update
-        # the increment model of a detection on probation (dynamics_check module); the learner sets it and
-        # keeps ∫ψ (``Ipsi``) and ∫u (``Iu``) per row, besides ``x_start`` and ``x_end``
+        # the increment model that checks a detection (rule 1b, dynamics_check module); the learner sets it
+        # and keeps ∫ψ (``Ipsi``) and ∫u (``Iu``) per row, besides ``x_start`` and ``x_end``
         self._dynamics: DynamicsCheck | None = None
 
     # ------------------------------------------------------------------ public
@@ -392,7 +392,8 @@ class WindowedLearner(ABC):
 
     @staticmethod
     def _change_note(figures: str, dynamics: bool = False) -> str:
-        """What the test of a detection on probation showed when it was a change."""
+        """What the test of a detection showed when it was a change (``dynamics``: the dynamics check's
+        ``figures``, else the pooled value's)."""
         if dynamics:
             return f"; the plant's increments changed since the update: {figures}"
         return f"; the update was on probation, and no value fits its rows and those since: pooled fit {figures}"
