@@ -26,7 +26,7 @@ dynamics check (:mod:`gpi_ros.core.dynamics_check`: the plant's increments since
 against those of its rows, A and B fitted) and, where that does not decide and the update is on
 probation, by a pooled evaluation of ``K_eval`` on the update's rows and every row since; the
 estimate is withdrawn instead of a restart where they find one plant
-(:mod:`gpi_ros.core.windowing`, "an update on probation").
+(:mod:`gpi_ros.core.windowing`, "a detection that is not a change").
 """
 
 from __future__ import annotations
