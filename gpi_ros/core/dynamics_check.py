@@ -33,8 +33,8 @@ The rows are the trapezoidal rule on ``ψ`` at the sample rate (exact on the hel
 even exact data leave a relative error of the order ``(ω h)²`` that depends on where the state
 is: the rows since the update may be predicted up to ``DYNAMICS_RISE_MAX`` times worse than the
 fit plus ``DYNAMICS_FLOOR`` and still come from one plant. Measured on the Duffing chain
-(docs/suite.md): the update's rows fit to 3e-8 .. 2e-7, the rows since predicted to at most
-1e-5 without a change, and to 0.09 .. 0.99 after the 90 % stiffness loss.
+(docs/suite.md): the update's rows fit to 5e-11 .. 1e-4, the rows since predicted to at most
+2.6e-4 without a change, and to 0.03 .. 0.96 after the 90 % stiffness loss.
 """
 
 from __future__ import annotations
