@@ -38,7 +38,7 @@ def _rows(plant, check: DynamicsCheck, x0, K, seconds: float, probe: float = 0.0
     w[0] = w[-1] = H / 2
     for k in range(0, steps - SUB + 1, SUB):
         dx.append(Y[k + SUB] - Y[k])
-        ipsi.append(check.integral(w, Y[k : k + SUB + 1]))
+        ipsi.append(w @ check.features(Y[k : k + SUB + 1]))
         iu.append(H * U[k + 1 : k + SUB + 1].sum(axis=0))
     return np.array(dx), np.array(ipsi), np.array(iu), X[-1]
 

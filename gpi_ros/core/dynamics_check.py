@@ -148,10 +148,6 @@ class DynamicsCheck:
             blocks.append(power.ravel()[flat])
         return np.concatenate(blocks)
 
-    def integral(self, weights: np.ndarray, X: np.ndarray) -> np.ndarray:
-        """``Σ_k w_k ψ(X_k)``: the trapezoidal ``∫ψ`` of samples ``X`` with weights ``weights``."""
-        return weights @ self.features(X)
-
     def describe(self, columns: int) -> str:
         """The class of the first ``columns`` features in words."""
         if columns == self.n:

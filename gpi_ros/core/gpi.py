@@ -412,7 +412,6 @@ class GpiLearner(WindowedLearner):
             self._triangle_first = (np.r_[np.flatnonzero(~moved), np.flatnonzero(moved)]
                                     if 0 < np.count_nonzero(moved) < L else None)
         self._prev_D: np.ndarray | None = None  # D(x_prev), cached between batches
-        self._prev_psi: np.ndarray | None = None  # ψ(x_prev) of the dynamics check, likewise
         self._last_fit: Solution | None = None  # the first fit of the last sweep sequence (its cond is reported)
         self._own_rows_of: np.ndarray | None = None  # weights the stored phi_own/psi_own rows are for
         self.iteration = 0
@@ -498,8 +497,7 @@ class GpiLearner(WindowedLearner):
     def _start_window(self, t: float, x: np.ndarray) -> None:
         self._stats.open(new_window=True, x_start=x, phi_start=self.basis.features(x[None, :])[0])
         self._prev_D = self._input_gradient(x[None, :])[0]
-        if self._dynamics is not None:
-            self._prev_psi = self._dynamics.point(x)  # ψ(x_prev) of the dynamics check's ∫ψ (cached as D)
+        self._start_increments(x)
         self._own_rows_of = self.weights  # the policy of this window (weights never change in place)
 
     def _dd_linear(self, S: RowBuffer, idx: slice, E: np.ndarray) -> np.ndarray:
@@ -611,13 +609,7 @@ class GpiLearner(WindowedLearner):
         else:
             S.DD[row] += np.tensordot((Dall @ self._Rinv) * w[:, None, None], Dall, axes=([0, 2], [0, 2]))
         if self._dynamics is not None:
-            if self._dynamics.linear:
-                S.Ipsi[row] += w @ Xall
-            else:  # ψ at x_prev from the step before (as D)
-                P = self._dynamics.features(X)
-                S.Ipsi[row] += w[0] * self._prev_psi + w[1:] @ P
-                self._prev_psi = P[-1]
-            S.Iu[row] += dt @ U
+            self._accumulate_increments(S, row, w, x_prev, X, dt, U)
         self._prev_D = D[-1]
 
     def _accumulate_one(self, x_prev: np.ndarray, dt: float, x: np.ndarray, u: np.ndarray) -> None:

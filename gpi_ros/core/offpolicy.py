@@ -172,7 +172,6 @@ class OffPolicyLearner(WindowedLearner):
         self.converge_tol, self.stall_windows = self.config.converge_tol, self.config.stall_windows
         self._learn_rows = self.config.n * max(self.config.memory, LEARN_WINDOWS)  # rows while no fit yet
         self._dynamics = DynamicsCheck.for_basis(self.basis, None)  # rule 1b's dynamics check: A and B fitted
-        self._prev_psi: np.ndarray | None = None  # its ψ(x_prev), cached between batches
         self._rows = RowBuffer(self._learn_rows + 1, x_start=(n,), x_end=(n,),
                                phi_start=(self.L,), phi_end=(self.L,),
                                Ixx=(n, n), Iux=(m, n), Iuu=(m, m), Ipsi=(self._dynamics.p,), Iu=(m,))
@@ -224,7 +223,7 @@ class OffPolicyLearner(WindowedLearner):
     # ------------------------------------------------------------ integrals
     def _start_window(self, t: float, x: np.ndarray) -> None:
         self._rows.open(new_window=True, x_start=x, phi_start=self.basis.features(x[None, :])[0])
-        self._prev_psi = self._dynamics.point(x)  # ψ(x_prev) of the dynamics check's ∫ψ, cached between batches
+        self._start_increments(x)
 
     def _accumulate(self, x_prev: np.ndarray, dt: np.ndarray, X: np.ndarray, U: np.ndarray) -> None:
         """Trapezoidal rule on ``x x'``, exact hold of ``u`` over each step."""
@@ -236,11 +235,7 @@ class OffPolicyLearner(WindowedLearner):
         S.Ixx[S.ptr] += (Xall * w[:, None]).T @ Xall
         S.Iux[S.ptr] += (U * (0.5 * dt)[:, None]).T @ (Xall[:-1] + Xall[1:])
         S.Iuu[S.ptr] += (U * dt[:, None]).T @ U
-        # the dynamics check's ∫ψ and ∫u
-        P = self._dynamics.point(X[0]) if X.shape[0] == 1 else self._dynamics.features(X)
-        S.Ipsi[S.ptr] += w[0] * self._prev_psi + (w[1] * P if X.shape[0] == 1 else w[1:] @ P)
-        self._prev_psi = P if X.shape[0] == 1 else P[-1]
-        S.Iu[S.ptr] += dt @ U
+        self._accumulate_increments(S, S.ptr, w, x_prev, X, dt, U)
 
     def _equations(self, K: np.ndarray, idx: slice | np.ndarray, anchored: bool = True
                    ) -> tuple[np.ndarray, np.ndarray]:

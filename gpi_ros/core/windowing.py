@@ -96,6 +96,7 @@ class WindowedLearner(ABC):
         # the increment model that checks a detection (rule 1b, dynamics_check module); the learner sets it
         # and keeps ∫ψ (``Ipsi``) and ∫u (``Iu``) per row, besides ``x_start`` and ``x_end``
         self._dynamics: DynamicsCheck | None = None
+        self._prev_psi: np.ndarray | None = None  # its ψ(x_prev), cached between batches (as the learners' D)
 
     # ------------------------------------------------------------------ public
     @property
@@ -313,12 +314,30 @@ class WindowedLearner(ABC):
                            f"update's own: {rms_before:.3g}; one plant: at most {bound:.3g} = {rise_max:g} x that "
                            f"+ {POOLED_FLOOR:g}{', a first update' if first else ''})")
 
-    def _dynamics_verdict(self, S: "RowBuffer") -> DynamicsVerdict | None:
-        """The dynamics check (dynamics_check module) on the :meth:`_pooled_span` rows of ``S``: the
-        increment model of the update's rows asked to predict the rows since. None without a check."""
+    def _start_increments(self, x: np.ndarray) -> None:
+        """A window starts at ``x``: ``ψ(x)`` for the dynamics check's next trapezoid step."""
+        if self._dynamics is not None and not self._dynamics.linear:
+            self._prev_psi = self._dynamics.point(x)
+
+    def _accumulate_increments(self, S: "RowBuffer", row: int, w: np.ndarray, x_prev: np.ndarray, X: np.ndarray,
+                               dt: np.ndarray, U: np.ndarray) -> None:
+        """Add the steps ``x_prev -> X[0] -> ... -> X[-1]`` to the dynamics check's ``∫ψ`` (trapezoid
+        weights ``w`` over ``x_prev, X``) and ``∫u`` (held inputs ``U`` over ``dt``) of ``row``."""
+        check = self._dynamics
+        if check.linear:
+            S.Ipsi[row] += w[0] * x_prev + w[1:] @ X
+        else:
+            P = check.point(X[0])[None, :] if X.shape[0] == 1 else check.features(X)
+            S.Ipsi[row] += w[0] * self._prev_psi + w[1:] @ P
+            self._prev_psi = P[-1]
+        S.Iu[row] += dt @ U
+
+    def _dynamics_verdict(self, S: "RowBuffer", span: int) -> DynamicsVerdict | None:
+        """The dynamics check (dynamics_check module) on the ``span`` newest rows of ``S`` (the
+        :meth:`_pooled_span`): the increment model of the update's rows asked to predict the rows since.
+        None without a check."""
         if self._dynamics is None:
             return None
-        span = self._pooled_span(S.count)
         idx = S.indices(span)
         own = span - min(self._rows_after_update, span)
         return self._dynamics.verdict(S.x_end[idx] - S.x_start[idx], S.Ipsi[idx], S.Iu[idx], own)
@@ -353,7 +372,7 @@ class WindowedLearner(ABC):
         S, detector = self._buffer, self._detector
         span = self._pooled_span(S.count)
         first = self._no_estimate_before
-        dynamics = self._dynamics_verdict(S)
+        dynamics = self._dynamics_verdict(S, span)
         cond = float("nan")
         decided = dynamics is not None and dynamics.decisive
         if decided and not dynamics.one_plant:
