@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 from gpi_ros.core.errors import ConfigError  # noqa: E402
 from gpi_ros.core.gpi import GpiConfig  # noqa: E402
 from gpi_ros.core.metrics import summarize  # noqa: E402
-from gpi_ros.core.runner import simulate  # noqa: E402
+from gpi_ros.core.runner import simulate, simulate_entry  # noqa: E402
 from gpi_ros.core.scenario import build_controller, load_scenario, parse_scenario  # noqa: E402
 
 LEARNERS = ("gpi", "offpolicy")
@@ -81,9 +81,10 @@ def suite_plants(folder: Path) -> dict[str, dict]:
 def run_one(scenario, name: str, entry: dict | None = None):
     """``(trajectory, summary)`` of controller ``name`` of ``scenario`` run offline; with ``entry``,
     of that entry under the name instead (the scenario's other controllers dropped)."""
-    if entry is not None:
-        scenario = parse_scenario({**copy.deepcopy(scenario.source), "controllers": {name: entry}})
-    traj = simulate(scenario, build_controller(scenario.controller(name), scenario), name)
+    if entry is None:
+        traj = simulate(scenario, build_controller(scenario.controller(name), scenario), name)
+    else:
+        scenario, traj = simulate_entry(copy.deepcopy(scenario.source), name, entry)
     return traj, summarize(scenario, {name: traj})["controllers"][name]
 
 

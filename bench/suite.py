@@ -31,8 +31,8 @@ import yaml
 
 from gpi_ros.core.errors import ConfigError
 from gpi_ros.core.metrics import phases_from_scenario, summarize
-from gpi_ros.core.runner import simulate
-from gpi_ros.core.scenario import build_controller, parse_scenario
+from gpi_ros.core.runner import simulate_entry
+from gpi_ros.core.scenario import parse_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 SUITE = ROOT / "config" / "suite"
@@ -92,14 +92,13 @@ def run_plant(path: Path, names: list[str] | None = None) -> dict:
         if names and name not in names:
             continue
         row: dict[str, Any] = {"controller": name, "type": opts.get("type")}
+        start = time.perf_counter()
         try:
-            one = parse_scenario(dict(data, controllers={name: opts}))
+            one, traj = simulate_entry(data, name, opts)
         except ConfigError as exc:
             row["refused"] = str(exc)
             rows.append(row)
             continue
-        start = time.perf_counter()
-        traj = simulate(one, build_controller(one.controller(name), one), name=name)
         row["wall_s"] = time.perf_counter() - start
         row.update(summarize(one, {name: traj})["controllers"][name])
         rows.append(row)

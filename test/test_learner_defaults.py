@@ -17,11 +17,12 @@ import control
 import numpy as np
 import pytest
 
-from gpi_ros.core.gpi import SUBINTERVAL, GpiConfig
+from gpi_ros.core.gpi import GpiConfig
 from gpi_ros.core.metrics import summarize
 from gpi_ros.core.offpolicy import OffPolicyConfig
-from gpi_ros.core.runner import run_scenario, simulate
-from gpi_ros.core.scenario import build_controller, load_scenario, parse_scenario
+from gpi_ros.core.runner import run_scenario, simulate_entry
+from gpi_ros.core.scenario import load_scenario, parse_scenario
+from gpi_ros.core.windowing import SUBINTERVAL
 
 DAMPED_A = [[0, 1, 0, 0], [-4, -3, 1, 0], [0, 0, 0, 1], [1, 0, -5, -3.5]]  # eig -1.6 +- 1.7j, -1.6 +- 0.9j
 STABLE_A = [[-0.2, 1, 0], [-1, -0.2, 1], [0, -1, -0.5]]                   # eig -0.27 +- 1.40j, -0.35
@@ -145,10 +146,7 @@ def test_the_entry_tuned_for_the_paper_experiment_meets_goal_7_at_every_probing_
     entry = scenario.source["controllers"]["gpi_fast_relearn"]
     assert entry["cond_max"] == 1e10 and set(entry) == {"type", "cond_max", "W0"}
     for seed in range(8):
-        data = copy.deepcopy(scenario.source)
-        data["controllers"] = {"g": {**entry, "probing": {"seed": seed}}}
-        one = parse_scenario(data)
-        traj = simulate(one, build_controller(one.controller("g"), one), "g")
+        one, traj = simulate_entry(copy.deepcopy(scenario.source), "g", {**entry, "probing": {"seed": seed}})
         s = summarize(one, {"g": traj})["controllers"]["g"]
         assert V_d <= s["J_phases"][1]["J"] <= 1.2 * V_d, seed
         assert max(s["gain_error"]) <= 1e-3 and all(s["stable"]) and s["detection_delay_s"][0] <= 0.15, seed

@@ -313,3 +313,21 @@ def test_boolean_is_not_a_number(paper_dict, path):
     with pytest.raises(ConfigError) as err:
         parse_scenario(paper_dict)
     assert err.value.field == ".".join(path)
+
+
+def test_one_entry_runs_on_its_own_as_in_the_whole_scenario(paper_dict):
+    # simulate_entry (a suite file's entries one at a time) gives the trajectory the whole scenario's run
+    # gives that entry, runs an entry given in place of the file's, and names a missing or refused one
+    from gpi_ros.core.runner import run_scenario, simulate_entry
+
+    data = dict(paper_dict, duration=2.0, events=[])
+    whole = run_scenario(parse_scenario(data), ["lqr"])["lqr"]
+    one, traj = simulate_entry(data, "lqr")
+    assert one.names() == ["lqr"]
+    np.testing.assert_array_equal(traj.x, whole.x)
+    _, safe = simulate_entry(data, "lqr", {"type": "linear", "K": [[0, 0, 0, 4.0]]})
+    assert not np.array_equal(safe.x, whole.x)
+    with pytest.raises(ConfigError, match=r"controllers\.nope"):
+        simulate_entry(data, "nope")
+    with pytest.raises(ConfigError, match=r"controllers\.lqr"):
+        simulate_entry(data, "lqr", {"type": "lqr", "bogus": 1})

@@ -19,7 +19,7 @@ import yaml
 from scipy.linalg import solve_continuous_are
 
 from gpi_ros.core.metrics import phases_from_scenario, summarize
-from gpi_ros.core.runner import simulate
+from gpi_ros.core.runner import simulate, simulate_entry
 from gpi_ros.core.scenario import build_controller, parse_scenario
 
 SUITE = Path(__file__).resolve().parents[1] / "config" / "suite"
@@ -134,9 +134,7 @@ FULL_LENGTH = {"chain3_stiffness_loss", "chain4_drift", "chain5_spring_break", "
 def _run_fast(name: str, controller: str, full_length: bool = False) -> tuple[dict, object]:
     """(summary, trajectory) of one suite entry, on the fast subset's phases (or the file's own)."""
     data = load(name)
-    scenario = parse_scenario(dict(data, controllers={controller: data["controllers"][controller]}) if full_length
-                              else fast(data, controller))
-    traj = simulate(scenario, build_controller(scenario.controller(controller), scenario), name=controller)
+    scenario, traj = simulate_entry(data if full_length else fast(data, controller), controller)
     return summarize(scenario, {controller: traj}), traj
 
 

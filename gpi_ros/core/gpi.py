@@ -99,18 +99,15 @@ from scipy.linalg import lapack
 from .basis import Basis, QuadraticBasis
 from .errors import ConfigError
 from .events import HALT, REJECTED, RESTART, UPDATE, LearnerEvent
-from .least_squares import Solution, describe_cond, least_squares, solve
+from .least_squares import Solution, describe_cond, least_squares, max_eigenvalue, solve
 from .probing import ProbingConfig, probing_config
 from .row_factor import RowFactor, RowFactors, unit_products, vech_units
 from .validation import as_matrix, as_vector, check_pd, check_psd, choice, integer, positive
 from .detection import ChangeDetector
 from .dynamics_check import DynamicsCheck
-from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
+from .windowing import LEARN_WINDOWS, SUBINTERVAL, RowBuffer, WindowedLearner, cumulative_by_group
 
 MODES = ("paper", "robust")
-#: Sub-interval length (s) of the default rule ``T = n · SUBINTERVAL``: detection decides every
-#: sub-interval (two in a row: 0.1 s), and at 1 kHz a sub-interval still holds 50 samples.
-SUBINTERVAL = 0.05
 
 
 def default_subintervals(unknowns: int) -> int:
@@ -128,15 +125,6 @@ _IMPLAUSIBLE = "implausible"
 def _norm(a: np.ndarray) -> float:
     """Euclidean (Frobenius) norm; ``numpy.linalg.norm`` costs 3 µs of overhead per call here."""
     return math.sqrt(float(np.vdot(a, a)))
-
-
-def max_eigenvalue(S: np.ndarray) -> float:
-    """The largest eigenvalue of a symmetric ``S`` (its lower triangle read, as ``numpy.linalg.eigvalsh``
-    does): LAPACK ``dsyevd`` without vectors called directly, 9 µs instead of 13 at n = 12."""
-    values, _, info = lapack.dsyevd(S, compute_v=0, lower=1)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"eigenvalues: LAPACK dsyevd info = {info}")
-    return float(values[-1])
 
 
 def _finite(a: np.ndarray) -> bool:

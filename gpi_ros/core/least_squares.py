@@ -277,3 +277,15 @@ def _svd_least_squares(Phi: np.ndarray, Psi: np.ndarray, rows: int | None = None
     smallest = svals[min(given, L) - 1]
     cond = float(svals[0] / smallest) if smallest > 0 else float("inf")
     return solution[:L].copy(), cond, int(rank)
+
+
+def max_eigenvalue(S: np.ndarray) -> float:
+    """The largest eigenvalue of a symmetric ``S`` (its lower triangle read, as ``numpy.linalg.eigvalsh``
+    does): LAPACK ``dsyevd`` without vectors called directly, 9 µs instead of 13 at n = 12.
+
+    Both learners' value-monotonicity test (``λ_max(P - P_prev) ≤ monotone_tol · λ_max(P_prev)``
+    between sweeps or policy iterations) reads it."""
+    values, _, info = lapack.dsyevd(S, compute_v=0, lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"eigenvalues: LAPACK dsyevd info = {info}")
+    return float(values[-1])

@@ -41,12 +41,11 @@ from .detection import ChangeDetector
 from .dynamics_check import DynamicsCheck
 from .errors import ConfigError
 from .events import REJECTED, RESTART, UPDATE, LearnerEvent
-from .gpi import SUBINTERVAL, max_eigenvalue
-from .least_squares import describe_cond, solve, solve_with_triangular_lead
+from .least_squares import describe_cond, max_eigenvalue, solve, solve_with_triangular_lead
 from .probing import ProbingConfig, probing_config
 from .row_factor import RowFactor, RowFactors, unit_products, vech_units
 from .validation import as_matrix, check_pd, check_psd, integer, positive
-from .windowing import LEARN_WINDOWS, RowBuffer, WindowedLearner, cumulative_by_group
+from .windowing import LEARN_WINDOWS, SUBINTERVAL, RowBuffer, WindowedLearner, cumulative_by_group
 
 _NOT_PD = "value not positive definite"
 _IMPLAUSIBLE = "implausible fit:"
@@ -60,7 +59,7 @@ class OffPolicyConfig:
     ----------
     T, n
         Window length (s) and sub-intervals per window; ``n >= L + m n_x``. None (or 0):
-        ``n = max(40, 3 (L + m n_x))`` and ``T = n · 0.05 s`` (:data:`gpi_ros.core.gpi.SUBINTERVAL`).
+        ``n = max(40, 3 (L + m n_x))`` and ``T = n · 0.05 s`` (:data:`gpi_ros.core.windowing.SUBINTERVAL`).
     iterations, tol
         Policy iterations per window, and the relative gain change that ends them.
     cond_max

@@ -22,13 +22,14 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from .controllers import Controller
+from .errors import ConfigError
 from .events import LearnerEvent
-from .scenario import RAMP_STEP, Scenario, build_controller
+from .scenario import RAMP_STEP, Scenario, build_controller, parse_scenario
 from .windowing import TIME_TOLERANCE
 
 
@@ -213,6 +214,26 @@ def run_scenario(scenario: Scenario, names: list[str] | None = None, chunked: bo
                      f"{scenario.rate_hz:g} Hz")
         results[name] = simulate(scenario, build_controller(spec, scenario), name=name, chunked=chunked)
     return results
+
+
+def simulate_entry(source: Mapping[str, Any], name: str, entry: Mapping[str, Any] | None = None,
+                   chunked: bool = True) -> tuple[Scenario, Trajectory]:
+    """Controller entry ``name`` of a scenario mapping, parsed and run on its own.
+
+    The mapping (a parsed scenario YAML) keeps its plant, cost, x0 and events; its ``controllers``
+    become ``{name: entry}`` (``entry`` defaults to the mapping's own entry of that name). A suite
+    file's entries are run this way one at a time, so that one entry the loader refuses (a
+    :class:`~gpi_ros.core.errors.ConfigError` naming its field, raised here) does not keep the others
+    from running. Returns the one-entry scenario (for :func:`gpi_ros.core.metrics.summarize`) and the
+    trajectory of :func:`simulate`.
+    """
+    if entry is None:
+        if name not in (source.get("controllers") or {}):
+            raise ConfigError(f"controllers.{name}", "no such controller entry")
+        entry = source["controllers"][name]
+    scenario = parse_scenario({**source, "controllers": {name: entry}})
+    return scenario, simulate(scenario, build_controller(scenario.controller(name), scenario), name=name,
+                              chunked=chunked)
 
 
 def stderr_progress(message: str) -> None:

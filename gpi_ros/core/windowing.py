@@ -34,6 +34,9 @@ def _norm(a: np.ndarray) -> float:
 
 #: Samples this close to a boundary (s) count as on it (guards float rounding of k * dt).
 TIME_TOLERANCE = 1e-7
+#: Sub-interval length (s) of both learners' default rule ``T = n · SUBINTERVAL``: detection decides
+#: every sub-interval (two in a row: 0.1 s), and at 1 kHz a sub-interval still holds 50 samples.
+SUBINTERVAL = 0.05
 #: A pooled fit (a detection on probation) may fit the older rows this much worse than the estimate did
 #: (rms of ``|ε_l| / Ψ̂_l``), plus :data:`POOLED_FLOOR`, and still describe one plant.
 POOLED_RISE_MAX = 1000.0
