@@ -174,7 +174,7 @@ def _pong(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from gpi_ros.nodes.common import make_executor
+    from gpi_ros.nodes.common import make_executor, release_nodes
     from gpi_ros_interfaces.msg import ForceCommand, PlantState
 
     rclpy.init()
@@ -200,7 +200,7 @@ def _pong(args: argparse.Namespace) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        node.destroy_node()
+        release_nodes(executor, [node])
         rclpy.try_shutdown()
     return 0
 
@@ -208,7 +208,7 @@ def _pong(args: argparse.Namespace) -> int:
 def _ping(args: argparse.Namespace) -> dict:
     import rclpy
 
-    from gpi_ros.nodes.common import make_executor
+    from gpi_ros.nodes.common import make_executor, release_nodes
     from gpi_ros_interfaces.msg import ForceCommand, PlantState
 
     result = _empty(args.executor, args.reliability, args.depth)
@@ -270,7 +270,7 @@ def _ping(args: argparse.Namespace) -> dict:
         result["ok"] = result["rounds"] > 0 and "error" not in result
         return result
     finally:
-        node.destroy_node()
+        release_nodes(executor, [node])
         rclpy.try_shutdown()
 
 

@@ -21,6 +21,7 @@ from gpi_ros.nodes.common import serve, warn_unused_parameter_files
 from gpi_ros.nodes.executors import EXECUTORS
 from gpi_ros.process import local_ros_defaults
 from gpi_ros.ros_args import without_ros_args
+from gpi_ros.signals import stop_request
 
 NODE_CLASSES = {
     "plant_sim": ("plant_sim.plant_node", "PlantSimNode"),
@@ -41,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     def make_nodes() -> list:
         nodes = []
         for entry in spec["nodes"]:
+            if stop_request().signals:  # stopped while building: serve ends with the nodes built so far
+                break
             module, cls = NODE_CLASSES[entry["executable"]]
             node_class = getattr(importlib.import_module(module), cls)
             cli_args = ["--ros-args", *entry["ros_args"]]

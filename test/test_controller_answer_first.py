@@ -20,7 +20,7 @@ from rclpy.parameter import Parameter
 from gpi_ros.core.scenario import make_gpi_learner
 from gpi_ros.nodes.common import STREAM_QOS
 from gpi_ros.nodes.gpi_controller import GpiControllerNode
-from gpi_ros.nodes.executors import make_executor
+from gpi_ros.nodes.executors import make_executor, release_nodes
 from gpi_ros_interfaces.msg import ForceCommand, PlantState
 from ros_helpers import wait_matched
 from test_controller_backlog import K0, _states
@@ -64,8 +64,8 @@ def _commands_per_sample(node, msgs, flags: int) -> dict[int, list[np.ndarray]]:
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
     finally:
-        executor.remove_node(node)
-        helper.destroy_node()
+        executor.remove_node(node)  # the caller destroys it
+        release_nodes(executor, [helper])  # off the executor before destroy_node (gpi_ros.nodes.executors)
     return got
 
 

@@ -20,7 +20,7 @@ from gpi_ros.core.controllers import LinearFeedback
 from gpi_ros.core.runner import simulate
 from gpi_ros.core.scenario import load_scenario, make_gpi_learner
 from gpi_ros.nodes.common import STREAM_QOS
-from gpi_ros.nodes.executors import EXECUTORS, make_executor
+from gpi_ros.nodes.executors import EXECUTORS, make_executor, release_nodes
 from gpi_ros.nodes.gpi_controller import GpiControllerNode
 from gpi_ros.nodes.lqr_controller import LqrControllerNode
 from gpi_ros_interfaces.msg import ForceCommand, PlantState
@@ -70,8 +70,8 @@ def _run_bursts(controller, msgs, executor_kind="single"):
                 assert time.monotonic() < deadline, f"no answer to the newest sample of burst {start // BURST}"
                 executor.spin_once(timeout_sec=0.05)
     finally:
-        executor.remove_node(controller)
-        helper.destroy_node()
+        executor.remove_node(controller)  # the caller destroys it
+        release_nodes(executor, [helper])  # off the executor before destroy_node (gpi_ros.nodes.executors)
     return commands
 
 

@@ -34,6 +34,19 @@ LIB = Path(sys.prefix) / "lib" / "gpi_ros"
 #: on a slow CI machine took over 0.3 s and three nodes ended -15)
 MOMENTS = (0.3, 0.8, 3.0)
 ABORT_MARKERS = ("terminate called", "Traceback", "error_already_set", "core dumped")
+#: a process that hangs is ended with SIGABRT first: faulthandler writes every thread's Python stack to
+#: its log, so a failure shows where it hung
+DUMP_ON_ABORT = {"PYTHONFAULTHANDLER": "1"}
+
+
+def _abort_with_tracebacks(proc: subprocess.Popen) -> None:
+    """End a hung process by SIGABRT (its threads' stacks go to its log), SIGKILL if that does not end it."""
+    os.kill(proc.pid, signal.SIGABRT)
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
 
 
 def _catches_sigterm(pid: int) -> bool:
@@ -84,7 +97,8 @@ def test_signal_bursts_end_every_node_cleanly(tmp_path, moment):
         bag = tmp_path / f"bag-{kind}"
         with open(tmp_path / f"{kind}.log", "w") as log:
             procs[kind] = subprocess.Popen([str(bag) if a == "BAG" else a for a in command], stdout=log,
-                                           stderr=subprocess.STDOUT, env=ros_environment(), start_new_session=True)
+                                           stderr=subprocess.STDOUT, env=ros_environment(extra=DUMP_ON_ABORT),
+                                           start_new_session=True)
     _wait_for_handlers(procs, tmp_path)
     time.sleep(max(0.0, started + moment - time.monotonic()))
     # SIGINT, SIGTERM, SIGINT 5 ms apart (a burst), then a late SIGTERM while the node shuts down
@@ -98,7 +112,7 @@ def test_signal_bursts_end_every_node_cleanly(tmp_path, moment):
         try:
             code = proc.wait(timeout=20)
         except subprocess.TimeoutExpired:
-            proc.kill()
+            _abort_with_tracebacks(proc)
             code = "hung"
         text = (tmp_path / f"{kind}.log").read_text(errors="replace")
         if code != 0 or any(marker in text for marker in ABORT_MARKERS):

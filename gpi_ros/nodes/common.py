@@ -25,7 +25,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from gpi_ros.core.errors import ConfigError
-from gpi_ros.nodes.executors import EXECUTORS, ResilientSpinner, make_executor  # noqa: F401 (re-exported)
+from gpi_ros.nodes.executors import EXECUTORS, ResilientSpinner, make_executor, release_nodes  # noqa: F401 (re-exported)
 from gpi_ros.nodes.sched import apply_from_environment as apply_sched_fifo
 from gpi_ros.signals import stop_request
 from gpi_ros.ros_args import parameter_arguments, params_file_arguments, unused_file_warnings
@@ -208,18 +208,24 @@ def serve(make_nodes: Callable[[], list[Node]], executor_kind: str, init_args: S
     no ``KeyboardInterrupt`` is raised inside a callback). A node that cannot start because
     of a bad parameter prints the error and gives exit code 2. Every node warns about the
     ``--params-file`` files of ``init_args`` that set nothing for it and about parameters given to
-    it that it does not declare (:func:`warn_unused_parameter_files`).
+    it that it does not declare (:func:`warn_unused_parameter_files`). A stop signal that came while
+    the process imported ends it before any node is built; at the end the nodes are taken off the
+    executor before they are destroyed (:func:`~gpi_ros.nodes.executors.release_nodes`).
     """
     stop = stop_request()
     local_ros_defaults()  # loopback discovery, the project's Fast DDS profile
     apply_sched_fifo()  # opt-in (GPI_ROS_SCHED_FIFO), before the DDS threads exist so that they inherit it
     rclpy.init(args=init_args, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Node] = []
+    executor = None
 
     def running() -> bool:
         return rclpy.ok() and not stop.signals
 
     try:
+        if stop.signals:  # stopped while it imported: no node to build (each DDS entity made is one to tear down)
+            print("stop signal during start-up: exiting before any node was built", file=sys.stderr)
+            return 0
         executor = make_executor(executor_kind)
         nodes = make_nodes()
         for node in nodes:
@@ -240,8 +246,7 @@ def serve(make_nodes: Callable[[], list[Node]], executor_kind: str, init_args: S
         print(f"error: {exc}", file=sys.stderr)
         return 2
     finally:
-        for node in nodes:
-            node.destroy_node()
+        release_nodes(executor, nodes)
         rclpy.try_shutdown()
     return 0
 

@@ -22,6 +22,27 @@ def make_executor(kind: str):
     raise ValueError(f"executor: expected one of {', '.join(EXECUTORS)}, got {kind!r}")
 
 
+def release_nodes(executor, nodes, timeout: float = 2.0) -> None:
+    """Take ``nodes`` off ``executor``, shut the executor down, then destroy the nodes.
+
+    rclpy 9's EventsExecutor registers a callback with the middleware for each subscription,
+    publisher event and service of a node it spins; the middleware's threads call it when a message
+    or a discovery change (a peer that leaves) comes in. ``destroy_node`` on a node still added to
+    that executor frees the entities while such a callback may run: a segmentation fault in
+    ``destroy_node`` (seen when every node of a stack is stopped at once, test/test_signal_bursts.py;
+    rclpy issue 1644). ``remove_node`` unregisters those callbacks first. ``executor`` may be None
+    (its construction failed): the nodes are destroyed alone.
+    """
+    if executor is not None:
+        attached = executor.get_nodes()
+        for node in nodes:
+            if node in attached:
+                executor.remove_node(node)
+        executor.shutdown(timeout_sec=timeout)
+    for node in nodes:
+        node.destroy_node()
+
+
 class ResilientSpinner:
     """``spin_once`` that survives rclpy 9's EventsExecutor failing to dispatch one event.
 

@@ -70,7 +70,7 @@ from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
 from gpi_ros.nodes.common import RECORDED_EVERY, RECORDED_SUFFIX
-from gpi_ros.nodes.executors import EXECUTORS, make_executor
+from gpi_ros.nodes.executors import EXECUTORS, make_executor, release_nodes
 from gpi_ros.signals import stop_request
 from gpi_ros.bag import BagError, BagWriter, plant_state_seq, qos_record
 from gpi_ros.process import local_ros_defaults
@@ -391,6 +391,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     local_ros_defaults()  # loopback discovery, the project's Fast DDS profile
     rclpy.init(args=full, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    executor = None
     missing: list[str] = []
     started = time.monotonic()
     end = started + args.duration if args.duration > 0 else math.inf
@@ -410,7 +411,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         elapsed = time.monotonic() - started
         if node is not None:
             missing = node.missing()
-            node.destroy_node()
+        release_nodes(executor, [node] if node is not None else [])
         rclpy.try_shutdown()
     total = sum(counts.values())
     print(f"recorder: wrote {writer.path} ({total} messages in {elapsed:.1f} s)")
