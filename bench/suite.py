@@ -10,8 +10,9 @@ entry of the file: the gain error ``|K - K*|/|K*|`` at each phase end, stability
 ``A - BK`` there, the detection delay after each change, ``J/V*`` per phase
 (``V* = x'P*x`` at the phase start), restarts, withdrawn updates and refused windows per phase, the probing time
 and the cost ``J`` spent while probing, and the wall time of the run. A controller entry that
-the scenario loader refuses (e.g. a default ``n`` below the number of unknowns) gets one row
-with the loader's message: that is what a user of today's defaults sees.
+the scenario loader refuses (e.g. a default ``n`` below the number of unknowns) or that cannot be
+built for the plant (``gpi-ros sim`` refuses both alike) gets one row with the error's message:
+that is what a user of today's defaults sees.
 
 ``docs/suite.md`` quotes this output. Nothing here is a test (``test/test_suite.py`` is);
 the exit code is 0 whatever the numbers are.

@@ -26,7 +26,8 @@ class _Recorded:
         return self._executor.get_nodes()
 
     def remove_node(self, node) -> None:
-        self._log.append(("remove_node", node.get_name()))
+        held = node in self._executor.get_nodes()
+        self._log.append(("remove_node", node.get_name(), held))
         self._executor.remove_node(node)
 
     def shutdown(self, timeout_sec=None):
@@ -44,8 +45,7 @@ class _Watched(Node):
         self.create_subscription(Float64, "teardown_topic", lambda msg: None, 10)
 
     def destroy_node(self) -> None:
-        held = [node.get_name() for node in self._executor.get_nodes()]
-        self._log.append(("destroy_node", self.get_name(), held))
+        self._log.append(("destroy_node", self.get_name()))
         super().destroy_node()
 
 
@@ -58,8 +58,11 @@ def test_release_takes_every_node_off_the_executor_before_destroying_it(ros, kin
         executor.add_node(node)
     executor.spin_once(timeout_sec=0.05)
     release_nodes(_Recorded(executor, log), nodes)
-    assert log == [("remove_node", "teardown_a"), ("remove_node", "teardown_b"), ("shutdown",),
-                   ("destroy_node", "teardown_a", []), ("destroy_node", "teardown_b", [])]
+    # each node is taken off while the executor still holds it, the executor is shut down (which clears the
+    # EventsExecutor's middleware callbacks), and only then is any node destroyed
+    assert log == [("remove_node", "teardown_a", True), ("remove_node", "teardown_b", True), ("shutdown",),
+                   ("destroy_node", "teardown_a"), ("destroy_node", "teardown_b")]
+    assert executor.get_nodes() == []
     with pytest.raises(RuntimeError, match="destruction was requested"):  # destroyed (rclpy's InvalidHandle)
         nodes[0].create_publisher(Float64, "after", 10)
 
@@ -74,4 +77,23 @@ def test_release_destroys_nodes_the_executor_never_held(ros):
     assert [entry[0] for entry in log] == ["remove_node", "shutdown", "destroy_node", "destroy_node"]
     other = _Watched("teardown_alone", executor, log)
     release_nodes(None, [other])
-    assert log[-1][:2] == ("destroy_node", "teardown_alone")
+    assert log[-1] == ("destroy_node", "teardown_alone")
+
+
+class _Stuck(_Recorded):
+    """An executor whose shutdown does not get its spin lock in time (rclpy returns False)."""
+
+    def shutdown(self, timeout_sec=None):
+        self._log.append(("shutdown",))
+        return False
+
+
+def test_a_shutdown_that_times_out_is_said_and_the_nodes_are_still_destroyed(ros, capfd):
+    log: list = []
+    executor = make_executor("events")
+    node = _Watched("teardown_stuck", executor, log)
+    executor.add_node(node)
+    release_nodes(_Stuck(executor, log), [node], timeout=0.25)
+    assert "did not shut down within 0.25 s" in capfd.readouterr().err
+    assert log[-1] == ("destroy_node", "teardown_stuck")
+    executor.shutdown(timeout_sec=1.0)

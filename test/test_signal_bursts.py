@@ -116,7 +116,8 @@ def test_signal_bursts_end_every_node_cleanly(tmp_path, moment):
             code = "hung"
         text = (tmp_path / f"{kind}.log").read_text(errors="replace")
         if code != 0 or any(marker in text for marker in ABORT_MARKERS):
-            failures.append(f"{kind}: exit {code}\n{text[-1500:]}")
+            tail = 8000 if code == "hung" else 1500  # a hung process's log ends with its threads' stacks
+            failures.append(f"{kind}: exit {code}\n{text[-tail:]}")
         elif kind == "recorder" and (tmp_path / "bag-recorder").exists():
             # the bag is finalized: metadata.yaml written and readable by the analysis' reader
             assert (tmp_path / "bag-recorder" / "metadata.yaml").exists()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 
 import rclpy.executors
@@ -27,18 +28,24 @@ def release_nodes(executor, nodes, timeout: float = 2.0) -> None:
 
     rclpy 9's EventsExecutor registers a callback with the middleware for each subscription,
     publisher event and service of a node it spins; the middleware's threads call it when a message
-    or a discovery change (a peer that leaves) comes in. ``destroy_node`` on a node still added to
-    that executor frees the entities while such a callback may run: a segmentation fault in
+    or a discovery change (a peer that leaves) comes in. ``destroy_node`` on a node whose callbacks
+    are still registered frees the entities while such a callback may run: a segmentation fault in
     ``destroy_node`` (seen when every node of a stack is stopped at once, test/test_signal_bursts.py;
-    rclpy issue 1644). ``remove_node`` unregisters those callbacks first. ``executor`` may be None
-    (its construction failed): the nodes are destroyed alone.
+    rclpy issue 1644). The executor's ``shutdown`` clears those callbacks (when it gets the executor's
+    spin lock within ``timeout``: nothing else spins it here); ``remove_node`` first, so that neither
+    executor holds a node that is destroyed. A shutdown that times out is said on stderr (the nodes are
+    destroyed all the same: their own ``destroy_node`` writes the run's reports). ``executor`` may be
+    None (its construction failed): the nodes are destroyed alone.
     """
     if executor is not None:
         attached = executor.get_nodes()
         for node in nodes:
             if node in attached:
                 executor.remove_node(node)
-        executor.shutdown(timeout_sec=timeout)
+        if executor.shutdown(timeout_sec=timeout) is False:
+            print(f"warning: the executor did not shut down within {timeout:g} s: its nodes are destroyed with "
+                  "their middleware callbacks possibly still registered (a crash in destroy_node is possible)",
+                  file=sys.stderr, flush=True)
     for node in nodes:
         node.destroy_node()
 
