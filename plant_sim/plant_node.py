@@ -757,8 +757,12 @@ def _await_start_answers(plants: list[PlantSimNode], spin_once: Callable[[float]
             spin_once(0.001)
     waited = time.monotonic() - start
     for plant in plants:
-        if plant not in done:  # nothing to wait for (or stopped while waiting)
-            plant._announce_start()
+        if plant not in done:  # nothing to wait for, or stopped while waiting
+            if running():
+                plant._announce_start()
+            else:
+                plant.get_logger().info(f"stopped while sample 0 waited {1e3 * waited:.1f} ms for its answers: "
+                                        "the run did not start")
             continue
         answered, after = done[plant]
         plant.timing.start_answer_s = waited

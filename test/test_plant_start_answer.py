@@ -13,6 +13,7 @@ test chose, the states' fail-safe flags and their reception times.
 from __future__ import annotations
 
 import json
+import signal
 import sys
 import time
 from pathlib import Path
@@ -102,3 +103,35 @@ def test_a_controller_that_never_answers_is_named_and_the_failsafe_drives(tmp_pa
     # silent for longer than failsafe.timeout since the start: the damping law drives from step 1
     assert all(msg.flags & FLAG_FAILSAFE for msg, _ in received[1:])
     assert stats["missed_periods"] == int(DURATION * RATE) - 1
+
+
+def test_a_stop_while_sample_0_waits_for_its_answer_says_the_run_did_not_start(tmp_path):
+    # the plant announced "run started" (what harnesses time their faults from) also when a stop came
+    # while sample 0 still waited for its answers; no run follows such a stop
+    group = ProcessGroup(tmp_path / "logs")
+    rclpy.init()
+    node = rclpy.create_node("start_stop_ctrl", namespace="/start_stop")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        node.create_publisher(ForceCommand, "command", STREAM_QOS)  # matched, never answers
+        received: list[int] = []
+        node.create_subscription(PlantState, "state", lambda data: received.append(1), STREAM_QOS, raw=True)
+        plant = group.start_node("plant", "plant_sim", [
+            "-r", "__ns:=/start_stop", "-p", f"rate_hz:={RATE}", "-p", "controller:=k", "-p", "controllers:=[k]",
+            "-p", "start_answer_timeout:=30.0"])
+        deadline = time.monotonic() + 60.0
+        while not received:  # sample 0 is out: the plant waits for its answer
+            assert time.monotonic() < deadline and plant.running(), plant.log()[-3000:]
+            executor.spin_once(timeout_sec=0.01)
+        plant.popen.send_signal(signal.SIGINT)
+        assert plant.popen.wait(timeout=20) == 0, plant.log()[-3000:]
+        log = plant.log()
+        assert "stopped while sample 0 waited" in log and "the run did not start" in log, log[-2000:]
+        assert "run started" not in log, log[-2000:]
+        assert len(received) == 1  # no sample after the first
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.shutdown()
+        group.stop(grace=5.0)
